@@ -17,7 +17,7 @@ from ismc.control import registry
 from ismc.control.controller import Controller
 from ismc.control.laws.ismc import ISMC
 from ismc.control.laws.pid import PID
-from ismc.errors import check_choice
+from ismc.errors import ParameterError, check_choice
 from ismc.models.layers import Actuator, Friction, Link, Sensors, SpeedInterface, Traction
 from ismc.models.plant import Plant
 from ismc.models.robot import RobotParams
@@ -127,15 +127,19 @@ def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str =
     """The law `name` (see `paper_law`) on the nominal model, L = 0.1 m, the scenario's driver
     limit; with torque_limit = "traction" (default) also the traction limit of the scenario's
     floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone."""
-    registry.module_named(name)
+    commands = registry.commands(name)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("torque_limit", torque_limit, TORQUE_LIMITS)
+    plant = SCENARIOS[scenario]()
+    speed = plant.speed_interface.enabled
+    if not speed and "torque" not in commands:
+        raise ParameterError(f"law {name!r} sets velocity set-points and needs a plant with a speed interface "
+                             f"(scenario koala-speed); scenario {scenario!r} takes torques")
     law = paper_law(name)
     mu = TRACTION_MU[scenario] if torque_limit == "traction" else 0.0
     ctrl = Controller(law=law, nominal=NOMINAL, lookahead=LOOKAHEAD, torque_limit=TORQUE_LIMIT[scenario],
-                      traction_mu=mu, driven_share=MIDDLE_SHARE)
-    plant = SCENARIOS[scenario]()
-    if plant.speed_interface.enabled:
+                      command="speed" if speed else "torque", traction_mu=mu, driven_share=MIDDLE_SHARE)
+    if speed:
         ctrl = speed_path(ctrl, plant)
     return ctrl
 
