@@ -11,9 +11,9 @@ from dataclasses import field
 from typing import Annotated, Literal
 
 from ismc.control import registry
+from ismc.errors import ParameterError
 from ismc.models.layers.traction import GRAVITY
 from ismc.models.robot import RobotParams
-from ismc.errors import ParameterError
 from ismc.schema import Allowed, Field, NonNegative, PositiveOrInf, Tagged, params
 
 #: L > 0: the output point ahead of the axle. det D(q) = L, so any L != 0 linearizes, but with
@@ -65,9 +65,10 @@ class Controller:
         commands = registry.commands_of(mod)
         if self.command not in commands:
             # a velocity-level law sets (v, omega): only a robot with an on-board speed loop takes that
-            raise ParameterError(f"law {registry.name_of(self.law)!r} sets velocity set-points and needs a "
-                                 f"plant with a speed interface (command {' or '.join(map(repr, commands))}, "
-                                 f"e.g. scenario koala-speed); got command={self.command!r}")
+            detail = (f"= {self.command!r}, but law {registry.name_of(self.law)!r} sets velocity set-points and "
+                      f"needs a plant with a speed interface (command {' or '.join(map(repr, commands))}, e.g. "
+                      f"scenario koala-speed)")
+            raise ParameterError(f"Controller.command {detail}", path=("command",), detail=detail)
 
     @property
     def traction_torque_limit(self) -> float:
