@@ -119,7 +119,7 @@ def test_a_velocity_law_on_a_torque_plant_is_one_clear_line(name):
     with pytest.raises(ParameterError) as err:
         Controller(law=registry.default_law(name), command="torque")
     msg = str(err.value)
-    assert "\n" not in msg and name in msg and "command='torque'" in msg
+    assert "\n" not in msg and name in msg and "command = 'torque'" in msg
     # a speed controller with a torque plant: the config's own mismatch check
     with pytest.raises(ParameterError, match="speed_interface.enabled"):
         SimulationConfig(controller=make_controller(name))
