@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -288,3 +289,32 @@ def test_cli_bad_vary_is_one_line_and_exit_2(tmp_path: Path, vary_arg, match):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ismc batch: error: ") and match in lines[0]
     assert "Traceback" not in proc.stderr and not (tmp_path / "x").exists()
+
+
+def test_precompile_fills_the_disk_cache_in_workers(tmp_path):
+    """precompile compiles each missing kernel once, in spawned workers, and the main process
+    then finds them on disk: a second call compiles nothing, and the runs are unchanged. Fresh
+    kernel and numba cache directories, in a child process, so the suite's warm caches do not
+    hide a compile."""
+    import textwrap
+    code = textwrap.dedent("""
+        from ismc.experiments.scenarios import paper_experiment
+        from ismc.simulation.batch import _compiled_on_disk, precompile, simulate_batch
+        from ismc.simulation.kernel import kernel
+        from ismc.simulation.packing import group
+        from ismc.simulation.simulate import simulate
+        cfgs = [paper_experiment("pid", "ideal", t_end=1.0), paper_experiment("pid", "koala-lab", t_end=1.0)]
+        keys = list(group(cfgs))
+        assert len(keys) == 2
+        assert not any(_compiled_on_disk(kernel(k)) for k in keys)
+        assert precompile(cfgs, workers=2) == 2
+        assert all(_compiled_on_disk(kernel(k)) for k in keys)
+        assert precompile(cfgs, workers=2) == 0
+        b = simulate_batch(cfgs)
+        for i, c in enumerate(cfgs):
+            assert b.metric("max_error_m")[i] == simulate(c).kernel_metrics["max_error_m"]
+        print("ok")
+    """)
+    env = {**os.environ, "ISMC_KERNEL_DIR": str(tmp_path / "k"), "NUMBA_CACHE_DIR": str(tmp_path / "n")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]

@@ -189,7 +189,7 @@ def run_comparison(spec: CompareSpec, *, progress: Callable[[str], object] | Non
       the process's CPU time; ``machine``: CPU count and the 1-minute load average at the start."""
     from ismc.experiments.parameters import draw_configs, parameter_value
     from ismc.report.provenance import provenance
-    from ismc.simulation.batch import simulate_batch
+    from ismc.simulation.batch import precompile, simulate_batch
 
     if not isinstance(spec, CompareSpec):
         raise ParameterError(f"spec must be a CompareSpec, got {type(spec).__name__}")
@@ -200,10 +200,15 @@ def run_comparison(spec: CompareSpec, *, progress: Callable[[str], object] | Non
     runs: dict[str, dict] = {}
     walls: dict[str, float] = {}
     names = [n for n, _, _ in spec.ranges]
+    drawn = {law: (draw_configs(spec.base_config(law), spec.range_dict, spec.runs, spec.seed),
+                   [spec.base_config(law, "ideal"), spec.base_config(law, "koala-lab")]) for law in spec.laws}
+    # on a cold cache compiling the laws' kernels is most of the time: all cores compile at once
+    compiled = precompile([c for configs, singles in drawn.values() for c in configs + singles])
+    if progress is not None and compiled:
+        progress(f"compiled {compiled} kernels in {time.perf_counter() - t_start:.1f} s")
     for law in spec.laws:
         t0 = time.perf_counter()
-        configs = draw_configs(spec.base_config(law), spec.range_dict, spec.runs, spec.seed)
-        singles = [spec.base_config(law, "ideal"), spec.base_config(law, "koala-lab")]
+        configs, singles = drawn[law]
         with warnings.catch_warnings():
             # numba notes, once per process, that one law's controller record is a "subtype" of
             # another's (they share the leading COMMON_FIELDS); harmless, and noise in a table

@@ -11,6 +11,9 @@ chunking. Only the metrics of every run are kept, plus the full records of the r
 """
 from __future__ import annotations
 
+import concurrent.futures
+import multiprocessing
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -55,6 +58,43 @@ def _progress_callback(progress):
     if callable(progress):
         return None, progress
     raise ParameterError(f"progress must be a bool or a callable, got {type(progress).__name__}")
+
+
+def _compiled_on_disk(module) -> bool:
+    """Whether numba's on-disk cache already holds a compiled `batch_kernel` of this module."""
+    # numba's cache has no public "is it cached" query; its index file is the cache's own record
+    # (a stale index only means the caller compiles, as without this check)
+    cache = getattr(module.batch_kernel, "_cache", None)
+    index = getattr(getattr(cache, "_cache_file", None), "_index_path", None) or getattr(cache, "_index_path", None)
+    return index is not None and os.path.exists(index)
+
+
+def _compile_one(config: SimulationConfig) -> None:
+    simulate_batch([config])
+
+
+def precompile(configs: Sequence[SimulationConfig], *, workers: int | None = None) -> int:
+    """Compile the batch kernels `configs` need and numba's disk cache lacks, in parallel.
+
+    numba compiles one function on one core; a comparison of ten laws needs about twenty
+    kernels (about 10 s each), so on a cold cache the compile, not the simulation, is most of
+    the wall time. Each missing kernel is compiled in a worker process (spawned, so no numba
+    thread pool is forked) by running one of its configs; the caller then loads it from the
+    cache. workers: default the usable cores. Returns the number of kernels compiled; with a
+    warm cache (or one missing kernel, or one worker) it starts no process and returns 0 or
+    leaves the compile to the caller."""
+    missing = []
+    for key, members in group(configs).items():
+        if not _compiled_on_disk(kernel(key)):
+            missing.append(configs[members[0]])
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = min(int(workers), len(missing))
+    if n < 2:
+        return 0
+    with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(_compile_one, missing))
+    return len(missing)
 
 
 def simulate_batch(configs: Sequence[SimulationConfig], *, record: Sequence[int] | None = None,

@@ -31,7 +31,7 @@ M_max in 1 s with |s| = 2 eps.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import NamedTuple
 
 from numba import njit
@@ -39,12 +39,12 @@ from numba import njit
 from ismc.control.laws import ismc as _ismc
 from ismc.control.laws import pid as _pid
 from ismc.control.linearization import pseudo_acceleration
-from ismc.errors import ParameterError, check_finite, check_positive
+from ismc.schema import Finite, Positive, field_error, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class AdaptiveISMC:
     """ISMC whose switching gain M(t) [m/s^2] adapts inside [gain_min, gain_max].
 
@@ -53,29 +53,18 @@ class AdaptiveISMC:
     (and start) and bound of M. reset_on_unsaturate: s = 0 after a saturated sample."""
 
     pid: _pid.PID = field(default_factory=_pid.PID)
-    c1: float = 1.0
-    c2: float = 1.0
-    boundary_layer: float = 1.517
-    band: float = 0.379
-    adapt_rate: float = 2.526
-    gain_min: float = 1.305
-    gain_max: float = 3.220
+    c1: Finite = 1.0                # [1/s]
+    c2: Positive = 1.0              # [-]
+    boundary_layer: Positive = 1.517  # phi [m/s]
+    band: Positive = 0.379          # eps [m/s]
+    adapt_rate: Positive = 2.526    # gamma_a
+    gain_min: Positive = 1.305      # [m/s^2]
+    gain_max: Positive = 3.220      # [m/s^2]
     reset_on_unsaturate: bool = True
 
     def __post_init__(self):
-        if not isinstance(self.pid, _pid.PID):
-            raise ParameterError(f"pid must be a PID, got {type(self.pid).__name__}")
-        check_finite("c1", self.c1)
-        check_positive("c2", self.c2)
-        check_positive("boundary_layer", self.boundary_layer)
-        check_positive("band", self.band)
-        check_positive("adapt_rate", self.adapt_rate)
-        check_positive("gain_min", self.gain_min)
-        check_positive("gain_max", self.gain_max)
         if self.gain_max < self.gain_min:
-            raise ParameterError(f"gain_max must be >= gain_min = {self.gain_min:g}, got {self.gain_max:g}")
-        if not isinstance(self.reset_on_unsaturate, bool):
-            raise ParameterError(f"reset_on_unsaturate must be a bool, got {self.reset_on_unsaturate!r}")
+            raise field_error(self, "gain_max", f"must be >= gain_min = {self.gain_min:g}, got {self.gain_max:g}")
 
 
 Params = AdaptiveISMC

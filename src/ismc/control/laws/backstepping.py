@@ -45,7 +45,6 @@ nothing up.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -54,32 +53,24 @@ from numba import njit
 from ismc.control.laws import kanayama as _kin
 from ismc.control.laws.base import NAN
 from ismc.control.linearization import output_acceleration
-from ismc.errors import check_nonnegative, check_positive
+from ismc.schema import NonNegative, Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class Backstepping:
     """Fierro-Lewis backstepping on Kanayama's law: the kinematic gains kx [1/s], ky [1/m^2],
     ktheta [1/m], the velocity loop kv [1/s] (all > 0), and the Lyapunov cross-term gains kc
     [1/s^2] (along-track: u_v += kc e_x) and kc_theta [1/s^2] (heading: u_omega += kc_theta
     sin e_theta), both >= 0 (> 0 for the Lyapunov proof; 0 and 0 is `kanayama`)."""
 
-    kx: float = 2.0          # [1/s]
-    ky: float = 64.0         # [1/m^2]
-    ktheta: float = 16.0     # [1/m]
-    kv: float = 10.0         # [1/s]
-    kc: float = 16.0         # [1/s^2], (kv - kx)^2 / 4
-    kc_theta: float = 0.5    # [1/s^2]
-
-    def __post_init__(self):
-        check_positive("kx", self.kx)
-        check_positive("ky", self.ky)
-        check_positive("ktheta", self.ktheta)
-        check_positive("kv", self.kv)
-        check_nonnegative("kc", self.kc)
-        check_nonnegative("kc_theta", self.kc_theta)
+    kx: Positive = 2.0             # [1/s]
+    ky: Positive = 64.0            # [1/m^2]
+    ktheta: Positive = 16.0        # [1/m]
+    kv: Positive = 10.0            # [1/s]
+    kc: NonNegative = 16.0         # [1/s^2], (kv - kx)^2 / 4
+    kc_theta: NonNegative = 0.5    # [1/s^2]
 
     @classmethod
     def designed(cls, *, rate: float = _kin.DESIGN_RATE, speed: float = _kin.DESIGN_SPEED,

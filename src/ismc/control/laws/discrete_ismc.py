@@ -32,8 +32,8 @@ rule at every corner of the bounds; d_bound = 1.25 d_max, the matched-disturbanc
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import NamedTuple
+from dataclasses import field
+from typing import Annotated, NamedTuple
 
 from numba import njit
 
@@ -41,12 +41,12 @@ from ismc.control.laws import ismc as _ismc
 from ismc.control.laws import pid as _pid
 from ismc.control.laws.base import NAN
 from ismc.control.linearization import pseudo_acceleration
-from ismc.errors import ParameterError, check_finite, check_positive
+from ismc.schema import Allowed, Field, Finite, Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class DiscreteISMC:
     """Discrete ISMC: z1_k = -D_k - (1 - rho) s_k / (c2 Ts), D the filtered one-step-delayed
     disturbance estimate.
@@ -57,27 +57,12 @@ class DiscreteISMC:
     saturated sample."""
 
     pid: _pid.PID = field(default_factory=_pid.PID)
-    c1: float = 1.0
-    c2: float = 1.0
-    alpha: float = 0.04
-    rho: float = 0.96
-    estimate_bound: float = 3.220
+    c1: Finite = 1.0                                                          # [1/s]
+    c2: Positive = 1.0                                                        # [-]
+    alpha: Annotated[float, Field(gt=0, le=1), Allowed("in (0, 1]")] = 0.04   # [-]
+    rho: Annotated[float, Field(ge=0, lt=1), Allowed("in [0, 1)")] = 0.96     # [-]
+    estimate_bound: Positive = 3.220                                          # [m/s^2]
     reset_on_unsaturate: bool = True
-
-    def __post_init__(self):
-        if not isinstance(self.pid, _pid.PID):
-            raise ParameterError(f"pid must be a PID, got {type(self.pid).__name__}")
-        check_finite("c1", self.c1)
-        check_positive("c2", self.c2)
-        check_positive("alpha", self.alpha)
-        if self.alpha > 1.0:
-            raise ParameterError(f"alpha must be in (0, 1], got {self.alpha:g}")
-        check_finite("rho", self.rho)
-        if not 0.0 <= self.rho < 1.0:
-            raise ParameterError(f"rho must be in [0, 1), got {self.rho:g}")
-        check_positive("estimate_bound", self.estimate_bound)
-        if not isinstance(self.reset_on_unsaturate, bool):
-            raise ParameterError(f"reset_on_unsaturate must be a bool, got {self.reset_on_unsaturate!r}")
 
 
 Params = DiscreteISMC

@@ -25,9 +25,10 @@ sits at the sweep's optimum. The sliding gains (alpha, rho) are the design rule'
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from ismc.control.laws import pid as _pid
+from ismc.schema import params
 from ismc.control.laws.discrete_ismc import DiscreteISMC, State, commit, init, update  # noqa: F401
 
 #: a [1/s]: `nominal_pole(koala_lab_bounds())`, written out so that building the default law does
@@ -74,7 +75,7 @@ def nominal_pole(bounds=None, *, zeta: float = 0.05, lo: float = 0.1, hi: float 
     return lo
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class DiscreteISMCFast(DiscreteISMC):
     """`DiscreteISMC` whose default nominal PID is `nominal_pid()`; fields as there (pid: the
     nominal PID, c1, c2, alpha, rho, estimate_bound, reset_on_unsaturate)."""

@@ -84,7 +84,6 @@ term, a constant disturbance acceleration d (friction) leaves e_x ~ d / (k_v k_x
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -93,6 +92,7 @@ from numba import njit
 from ismc.control.laws.base import NAN
 from ismc.control.linearization import output_acceleration
 from ismc.errors import check_positive
+from ismc.schema import Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
@@ -102,7 +102,7 @@ DESIGN_RATE = 2.0
 DESIGN_KV = 10.0
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class Kanayama:
     """Kanayama et al. 1990 kinematic law on P's posture error, plus a velocity loop.
 
@@ -111,16 +111,10 @@ class Kanayama:
     All must be > 0 (Kanayama's stability condition; kv > 0 for the loop). Defaults:
     `critically_damped(rate=2, speed=0.25, kv=10)`."""
 
-    kx: float = 2.0        # [1/s]
-    ky: float = 64.0       # [1/m^2]
-    ktheta: float = 16.0   # [1/m]
-    kv: float = 10.0       # [1/s]
-
-    def __post_init__(self):
-        check_positive("kx", self.kx)
-        check_positive("ky", self.ky)
-        check_positive("ktheta", self.ktheta)
-        check_positive("kv", self.kv)
+    kx: Positive = 2.0        # [1/s]
+    ky: Positive = 64.0       # [1/m^2]
+    ktheta: Positive = 16.0   # [1/m]
+    kv: Positive = 10.0       # [1/s]
 
     @classmethod
     def critically_damped(cls, *, rate: float = DESIGN_RATE, speed: float = DESIGN_SPEED,

@@ -28,7 +28,7 @@ the paper's ISMC.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import NamedTuple
 
 import numpy as np
@@ -38,12 +38,12 @@ from ismc.control.laws import ismc as _ismc
 from ismc.control.laws import pid as _pid
 from ismc.control.laws.base import NAN
 from ismc.control.linearization import pseudo_acceleration
-from ismc.errors import ParameterError, check_finite, check_nonnegative, check_positive
+from ismc.schema import Finite, NonNegative, Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class SuperTwisting:
     """Super-twisting on the integral sliding variable s = c1 e + c2 e' + mu.
 
@@ -52,21 +52,11 @@ class SuperTwisting:
     disturbance's rate bound. reset_on_unsaturate: s = 0 after a saturated sample."""
 
     pid: _pid.PID = field(default_factory=_pid.PID)
-    c1: float = 1.0
-    c2: float = 1.0
-    k1: float = 1.5
-    k2: float = 1.1
+    c1: Finite = 1.0          # [1/s]
+    c2: Positive = 1.0        # [-]
+    k1: NonNegative = 1.5     # [m^(1/2) s^(-3/2)]
+    k2: NonNegative = 1.1     # [m/s^3]
     reset_on_unsaturate: bool = True
-
-    def __post_init__(self):
-        if not isinstance(self.pid, _pid.PID):
-            raise ParameterError(f"pid must be a PID, got {type(self.pid).__name__}")
-        check_finite("c1", self.c1)
-        check_positive("c2", self.c2)
-        check_nonnegative("k1", self.k1)
-        check_nonnegative("k2", self.k2)
-        if not isinstance(self.reset_on_unsaturate, bool):
-            raise ParameterError(f"reset_on_unsaturate must be a bool, got {self.reset_on_unsaturate!r}")
 
 
 Params = SuperTwisting

@@ -38,8 +38,8 @@ Reported: s [m], z = nu [m/s] (the output velocity command), gain M [m/s].
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import ClassVar, NamedTuple
+from dataclasses import field
+from typing import ClassVar, Literal, NamedTuple
 
 from numba import njit
 
@@ -47,7 +47,7 @@ from ismc.control.laws import velocity_pi as _vpi
 from ismc.control.laws.ismc import SAT, SIGN, switching
 from ismc.control.laws.pid import integrate_sigma
 from ismc.control.linearization import sampled_output_velocity, sampled_velocity_setpoint
-from ismc.errors import ParameterError, check_choice, check_nonnegative, check_positive
+from ismc.schema import NonNegative, Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
@@ -59,7 +59,7 @@ SLIDING_STEP = 0.1
 TS = 0.05
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class VelocityISMC:
     """Integral sliding mode on the output velocity, on top of a nominal `VelocityPI`.
 
@@ -69,16 +69,9 @@ class VelocityISMC:
     CODES: ClassVar[dict] = {"switching": {"sign": SIGN, "sat": SAT}}
 
     pi: _vpi.VelocityPI = field(default_factory=_vpi.VelocityPI)
-    gain: float = 0.05                                 # M [m/s]
-    switching: str = "sat"                             # "sat" | "sign"
-    boundary_layer: float = 0.05 * TS / SLIDING_STEP   # phi [m] = M Ts / g
-
-    def __post_init__(self):
-        if not isinstance(self.pi, _vpi.VelocityPI):
-            raise ParameterError(f"pi must be a VelocityPI, got {type(self.pi).__name__}")
-        check_nonnegative("gain", self.gain)
-        check_choice("switching", self.switching, ("sign", "sat"))
-        check_positive("boundary_layer", self.boundary_layer)
+    gain: NonNegative = 0.05                              # M [m/s]
+    switching: Literal["sign", "sat"] = "sat"
+    boundary_layer: Positive = 0.05 * TS / SLIDING_STEP   # phi [m] = M Ts / g
 
 
 Params = VelocityISMC

@@ -57,7 +57,6 @@ velocity command [m/s] (the acceleration-level laws report y'' there).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -66,7 +65,7 @@ from numba import njit
 from ismc.control.laws.base import NAN
 from ismc.control.laws.pid import integrate_sigma
 from ismc.control.linearization import output, sampled_velocity_setpoint
-from ismc.errors import check_nonnegative, check_positive
+from ismc.schema import NonNegative, Positive, params
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
 
@@ -77,20 +76,16 @@ OUTPUT = "velocity"
 COMMANDS = ("speed",)
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class VelocityPI:
     """PI on each output channel at the velocity level: kp [1/s], ki [1/s^2]; anti_windup holds
     the integral while the set-point is scaled; lead feeds the reference velocity forward at
     t + Ts/2 + speed_lead (else at t)."""
 
-    kp: float = PAPER_KP / PAPER_KD
-    ki: float = PAPER_KI / PAPER_KD
+    kp: Positive = PAPER_KP / PAPER_KD
+    ki: NonNegative = PAPER_KI / PAPER_KD
     anti_windup: bool = True
     lead: bool = True
-
-    def __post_init__(self):
-        check_positive("kp", self.kp)
-        check_nonnegative("ki", self.ki)
 
 
 Params = VelocityPI

@@ -37,15 +37,15 @@ N_o = (1 - 2 middle_share) m g / 4 on each outer one. The switch: mu > 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import Annotated
 
 from ismc._jit import jitable
-from ismc.errors import ParameterError, check_nonnegative, check_positive
+from ismc.schema import Allowed, Field, NonNegative, Positive, params
 
 GRAVITY = 9.81  # [m/s^2]
 
 
-@dataclass(frozen=True, kw_only=True)
+@params
 class Traction:
     """Tyre-floor contact of a six-wheel skid-steer, three wheels per side geared together.
 
@@ -58,26 +58,15 @@ class Traction:
     sigma1 [N s/m] per side; slip_speed v_s [m/s]: the regularization of the outer wheels'
     sideways friction; gravity g [m/s^2]."""
 
-    mu: float = 0.0
-    middle_share: float = 1.0 / 6.0
-    arm: float = 0.10
-    wheel_inertia: float = 1e-3
-    breakaway_deflection: float = 1e-3
-    tread_damping: float = 100.0
-    slip_speed: float = 0.005
-    gravity: float = GRAVITY
-
-    def __post_init__(self):
-        check_nonnegative("mu", self.mu)
-        share = check_positive("middle_share", self.middle_share)
-        if share > 0.5:
-            raise ParameterError(f"middle_share must be in (0, 0.5] (one of two middle wheels), got {share:g}")
-        check_nonnegative("arm", self.arm)
-        check_positive("wheel_inertia", self.wheel_inertia)
-        check_positive("breakaway_deflection", self.breakaway_deflection)
-        check_nonnegative("tread_damping", self.tread_damping)
-        check_positive("slip_speed", self.slip_speed)
-        check_positive("gravity", self.gravity)
+    mu: NonNegative = 0.0                    # [-]
+    # one of the two middle wheels carries at most half the weight
+    middle_share: Annotated[float, Field(gt=0, le=0.5), Allowed("in (0, 0.5]")] = 1.0 / 6.0
+    arm: NonNegative = 0.10                  # a [m]
+    wheel_inertia: Positive = 1e-3           # J [kg m^2]
+    breakaway_deflection: Positive = 1e-3    # [m]
+    tread_damping: NonNegative = 100.0       # sigma1 [N s/m]
+    slip_speed: Positive = 0.005             # v_s [m/s]
+    gravity: Positive = GRAVITY              # g [m/s^2]
 
     @property
     def enabled(self) -> bool:
