@@ -14,7 +14,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 from ismc.control import registry
@@ -124,7 +128,19 @@ def _first_line(name: str) -> str:
     return doc.strip().splitlines()[0] if doc.strip() else name
 
 
-def markdown(result: dict) -> str:
+def cold_wall_s(out: str) -> float:
+    """Wall time of `ismc compare` (the defaults) in a fresh process with empty numba and kernel
+    cache directories, as on a fresh clone: every kernel compiled on the way [s]."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
+               "ISMC_KERNEL_DIR": os.path.join(tmp, "kernels")}
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "ismc", "compare", "--out", os.path.join(tmp, "out"),
+                        "--no-progress"], env=env, check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - t0
+
+
+def markdown(result: dict, cold: float | None = None) -> str:
     spec = result["spec"]
     rows = {(r["law"], r["kind"]): r for r in result["rows"]}
     laws = spec["laws"]
@@ -133,6 +149,7 @@ def markdown(result: dict) -> str:
     table += ["| " + " | ".join(c) + " |" for c in cells]
     varied = ", ".join(f"{n} {lo:g}-{hi:g}" for n, (lo, hi) in spec["ranges"].items())
     wall = result["wall_s"]["total"]
+    worst = max(wall, cold) if cold is not None else wall
     load = result["machine"]["load_average_1min_at_start"]
     cpus = result["machine"]["cpus"] or 1
     pid_tv = rows[("pid", "koala-lab")]["torque_total_variation"] if ("pid", "koala-lab") in rows else math.nan
@@ -161,9 +178,12 @@ def markdown(result: dict) -> str:
         f"`ismc compare` took {wall:.0f} s of wall time and {result['cpu_s']:.0f} s of CPU for the "
         f"{len(laws)} laws on this machine ({result['machine']['cpus']} cores, 1-minute load average "
         f"{result['machine']['load_average_1min_at_start']:.1f} at the start: the wall time is the CPU "
-        "time stretched by whatever else runs), kernels already compiled "
+        "time stretched by whatever else runs), in the process that regenerated this page "
         f"(ismc {result['provenance']['ismc']}, commit {result['provenance']['git_commit'][:12]}, "
-        f"numba {result['provenance']['numba']}).",
+        f"numba {result['provenance']['numba']})"
+        + (f"; from empty numba and kernel caches, as on a fresh clone (a fresh process compiling "
+           f"every kernel, the missing ones in parallel on all cores): {cold:.0f} s." if cold is not None
+           else "."),
         "",
         "## The targets of issue 8",
         "",
@@ -173,8 +193,9 @@ def markdown(result: dict) -> str:
         f"({pid_tv:.3g} N m): the best p95 is {best}'s, {_cm(camp[best]['error_p95_m'])}, at "
         f"{best_ratio:.2f}x the PID's TV: " + ("met" if best in meets else "missed")
         + (f"; laws meeting both: {', '.join(meets)}." if meets else "; no law meets both."),
-        f"- `ismc compare` on that campaign within {TARGET_WALL_S:.0f} s: {wall:.0f} s of wall time, "
-        + ("met" if wall <= TARGET_WALL_S else "missed") + (
+        f"- `ismc compare` on that campaign within {TARGET_WALL_S:.0f} s: {worst:.0f} s of wall time"
+        + (" from empty caches" if cold is not None else "") + ", "
+        + ("met" if worst <= TARGET_WALL_S else "missed") + (
             f" (on a shared machine: load average {load:.1f} on {cpus} cores at the start; the "
             f"comparison itself used {result['cpu_s']:.0f} s of CPU)." if load > cpus else "."),
         "",
@@ -201,11 +222,14 @@ def markdown(result: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/compare", help="where compare.json and compare.html go")
+    ap.add_argument("--no-cold", action="store_true",
+                    help="skip the cold-cache timing (a second comparison in a fresh process, ~2.5 min)")
     args = ap.parse_args(argv)
+    cold = None if args.no_cold else cold_wall_s(args.out)
     result = run_comparison(CompareSpec(), progress=lambda m: print(m, file=sys.stderr, flush=True),
                             command="python docs/make_controllers.py")
     paths = write_outputs(result, args.out)
-    DOC.write_text(markdown(result), encoding="utf-8")
+    DOC.write_text(markdown(result, cold), encoding="utf-8")
     print(f"wrote {DOC}, {paths['json']} and {paths['html']}")
     return 0
 
