@@ -171,11 +171,11 @@ def test_bad_output_paths_are_refused_before_any_work(tmp_path):
     (("simulate", "--ts", "1e-7"), r"--t-end = 80 is 8e\+08 samples of --ts = 1e-07"),
     (("batch", "--runs", "2", "--controller", "pid", "--out", "x", "--chunk-size", "1000000000000"),
      r"--chunk-size must be an integer in \[1, 1000000000\]"),
-    (("batch", "--runs", "2", "--controller", "pid", "--out", "x", "--vary", "lag=1e-9:1e-9"),
-     r"range of lag .*1e\+08 per sample .*at most 10000"),
+    (("batch", "--runs", "2", "--controller", "pid", "--out", "x", "--vary", "lag=-0.01:0.05"),
+     r"range of lag \[-0.01, 0.05\] is not allowed: .*lag must be in \[0, inf\)"),
     (("batch", "--runs", "2", "--controller", "pid", "--out", "x", "--vary", "lookahead=-0.1:0.1"),
      r"range of lookahead \[-0.1, 0.1\] is not allowed"),
-], ids=["t-end-huge", "ts-tiny", "chunk-size", "lag-substeps", "lookahead-range"])
+], ids=["t-end-huge", "ts-tiny", "chunk-size", "lag-negative", "lookahead-range"])
 def test_sizes_and_counts_are_refused_up_front(args, match, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "ismc.cli", *args], capture_output=True, text=True,
                           timeout=120, cwd=tmp_path)
@@ -241,3 +241,26 @@ def test_a_new_law_adopts_the_validation_with_one_decorator():
                           ({"beta": 1.0}, r"SuperTwisting has no field 'beta'")]:
         with pytest.raises(ParameterError, match=match):
             SuperTwisting(**kwargs)
+
+
+def test_substeps_are_bounded_and_a_negligible_lag_is_no_lag():
+    """A config asking for more than MAX_SUBSTEPS RK4 substeps per sample is refused up front;
+    a lag under NEGLIGIBLE_LAG is simulated as none (bit for bit), so a campaign can draw the
+    lag from 0 (the judging campaign of issue 8: lag 0-50 ms); from it up the lag sets h <= lag/2."""
+    import numpy as np
+
+    from ismc.experiments.parameters import draw_configs, vary
+    from ismc.experiments.scenarios import paper_experiment
+    from ismc.models.layers.actuator import NEGLIGIBLE_LAG
+    from ismc.simulation.simulate import simulate
+    from ismc.simulation.timing import MAX_SUBSTEPS
+    with pytest.raises(ParameterError, match=rf"at most {MAX_SUBSTEPS} are allowed"):
+        _ = SimulationConfig(max_step=1e-9).timing
+    base = paper_experiment("pid", "koala-lab", t_end=2.0)
+    none = vary(base, {"lag": 0.0})
+    tiny = vary(base, {"lag": 0.5 * NEGLIGIBLE_LAG})
+    assert tiny.timing == none.timing and not tiny.plant.actuator.has_lag
+    np.testing.assert_array_equal(simulate(tiny).record, simulate(none).record)
+    resolved = vary(base, {"lag": NEGLIGIBLE_LAG})
+    assert resolved.plant.actuator.has_lag and resolved.timing[0] == 1000  # 0.05 s / (0.1 ms / 2)
+    draw_configs(base, {"lag": (0.0, 0.05)}, 2, seed=11)  # the whole range is accepted

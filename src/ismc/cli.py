@@ -107,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
                                       "seeds), plus each law's nominal and koala-lab run; print the "
                                       "table and write compare.json and compare.html. Default: every "
                                       "registered law on the judging campaign of issue 8 (mass "
-                                      "2.52:5.04, coulomb 0:0.1, lag 0.001:0.05, command_latency 0:0.02, "
+                                      "2.52:5.04, coulomb 0:0.1, lag 0:0.05, command_latency 0:0.02, "
                                       "1000 runs, seed 11).")
     cmp_.add_argument("--controller", default=None, metavar="A,B,...",
                       help="comma-separated law names (default: every registered law: "

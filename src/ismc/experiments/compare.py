@@ -8,7 +8,7 @@ koala-lab runs, as one table, `compare.json` and a self-contained `compare.html`
 
 The default campaign is the one issue 8 judges the laws on: koala-lab, the paper's eight from
 q(0) = (0, 0, 0) for 80 s, mass uniform in 2.52-5.04 kg, Coulomb friction 0-0.1 N m per wheel,
-torque lag 1-50 ms, command latency 0-20 ms, 1000 runs, seed 11. Every law gets the very same
+torque lag 0-50 ms, command latency 0-20 ms, 1000 runs, seed 11. Every law gets the very same
 draws: `draw_configs` is called with the same ranges, runs and seed on each law's base config,
 and the draws and run seeds depend only on (ranges, runs, seed), never on the law (the json
 keeps each law's parameter columns so that can be checked). A law's campaign, its nominal run
@@ -44,9 +44,7 @@ __all__ = ["JUDGING_RANGES", "CompareSpec", "run_comparison", "format_table", "w
 
 #: The campaign of issue 8 that judges the laws (koala-lab otherwise).
 JUDGING_RANGES: Mapping[str, tuple[float, float]] = {
-    "mass": (2.52, 5.04), "coulomb": (0.0, 0.1), "lag": (0.001, 0.05), "command_latency": (0.0, 0.02)}
-# (lag from 1 ms, not 0: every value of a range must be valid, and a lag of a few microseconds
-# would need more than the 10 000 RK4 substeps per sample that ismc.simulation.timing allows)
+    "mass": (2.52, 5.04), "coulomb": (0.0, 0.1), "lag": (0.0, 0.05), "command_latency": (0.0, 0.02)}
 JUDGING_RUNS = 1000
 JUDGING_SEED = 11
 DEFAULT_TRANSIENT_S = 40.0

@@ -301,7 +301,7 @@ class ParameterSpace:
 
         Each parameter's accepted set is an interval (open or closed at its ends), except that
         0 can be special inside it: a layer switched off at exactly 0 (an actuator lag of 0 is
-        no lag, a tiny positive one asks for too many substeps), a singular value. So the
+        no lag), a singular value. So the
         probes are both ends, the floats next to them inside the range, and 0 with its two
         neighbours when the range contains it: every value is accepted iff the probes are."""
         for name, lo, hi in zip(self.names, self.low, self.high):

@@ -158,7 +158,7 @@ class EmulatedPlant:
                                              pl.actuator.torque_limit, self._tick)
                 u.append(tq)
         self._u = (u[0], u[1])
-        if pl.actuator.lag == 0.0:
+        if not pl.actuator.has_lag:
             if si.loop == "pid":
                 half = 0.5 * pl.robot.axle_length
                 pd = ((x[L.X_V] + half * x[L.X_W]) / rr, (x[L.X_V] - half * x[L.X_W]) / rl)
