@@ -39,7 +39,7 @@ def _version() -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from ismc.control.registry import law_names
+    from ismc.control.registry import commands, law_names
     from ismc.experiments import batch_cli
     from ismc.experiments.scenarios import SCENARIOS
     from ismc.references.trajectories import REFERENCES
@@ -105,13 +105,13 @@ def _parser() -> argparse.ArgumentParser:
                                           "compare.json, compare.html",
                           description="Run several laws on the same campaign (same draws, same "
                                       "seeds), plus each law's nominal and koala-lab run; print the "
-                                      "table and write compare.json and compare.html. Default: every "
+                                      "table and write compare.json and compare.html. Default: every torque-level "
                                       "registered law on the judging campaign of issue 8 (mass "
                                       "2.52:5.04, coulomb 0:0.1, lag 0:0.05, command_latency 0:0.02, "
                                       "1000 runs, seed 11).")
     cmp_.add_argument("--controller", default=None, metavar="A,B,...",
-                      help="comma-separated law names (default: every registered law: "
-                           + ", ".join(law_names()) + ")")
+                      help="comma-separated law names (default: every registered law that drives "
+                           "a torque-commanded robot: " + ", ".join(n for n in law_names() if "torque" in commands(n)) + ")")
     cmp_.add_argument("--runs", type=int, default=None, metavar="N",
                       help="runs per law (default: 1000)")
     cmp_.add_argument("--vary", action="append", default=None, metavar="NAME=LO:HI",
