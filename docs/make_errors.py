@@ -77,12 +77,36 @@ for cls, fields in RANGE_BAD.items():
     api(cls.__name__, "unknown keyword", lambda c=cls: c(not_a_field=1.0))
     api(cls.__name__, "positional argument", lambda c=cls: c(1.0))
 
+# --- the laws added with the open kernel, and the traction layer: ranges from their annotations
+from ismc.control import registry  # noqa: E402
+from ismc.models.layers.traction import Traction  # noqa: E402
+
+LAW_BAD = {"super-twisting": {"c2": [0.0], "k1": [-1.5], "reset_on_unsaturate": [1]},
+           "adaptive-ismc": {"band": [0.0], "gain_min": [-1.0], "adapt_rate": [0.0]},
+           "discrete-ismc": {"alpha": [0.0, 1.5], "rho": [1.0, -0.1], "estimate_bound": [0.0]},
+           "discrete-ismc-fast": {"rho": [1.0], "pid": [3]},
+           "kanayama": {"kx": [0.0], "ky": [-64.0], "kv": [0.0]},
+           "backstepping": {"kc": [-16.0], "kc_theta": [-0.5], "ktheta": [0.0]},
+           "velocity-pi": {"kp": [0.0], "ki": [-1.0], "lead": ["yes"]},
+           "velocity-ismc": {"gain": [-0.05], "switching": ["tanh"], "boundary_layer": [0.0], "pi": [1.0]}}
+for law, fields in LAW_BAD.items():
+    cls = type(registry.default_law(law))
+    for name, bad in fields.items():
+        for value in bad:
+            api(cls.__name__, f"{name}={value!r}", lambda c=cls, n=name, v=value: c(**{n: v}))
+api("AdaptiveISMC", "gain_max < gain_min", lambda: type(registry.default_law("adaptive-ismc"))(gain_min=3.0, gain_max=2.0))
+for name, bad in {"mu": [-0.8, "0.8"], "middle_share": [0.0, 0.6], "wheel_inertia": [0.0], "slip_speed": [0.0],
+                  "breakaway_deflection": [-1e-3], "tread_damping": [-100.0], "gravity": [0.0]}.items():
+    for value in bad:
+        api("Traction", f"{name}={value!r}", lambda n=name, v=value: Traction(**{n: v}))
+
 # --- cross-field checks
 api("PID", "kd kp <= ki (unstable)", lambda: PID(kp=1.0, kd=1.0, ki=2.0))
 api("Line", "velocity 0", lambda: Line(velocity_x=0.0, velocity_y=0.0))
 api("SimulationConfig", "latency >= Ts", lambda: SimulationConfig(plant=Plant(link=Link(command_latency=0.05))))
 api("SimulationConfig", "speed robot, torque controller", lambda: SimulationConfig(plant=Plant(speed_interface=SpeedInterface(enabled=True))))
-api("SimulationConfig", "lag 1e-9 (1e8 substeps)", lambda: SimulationConfig(plant=Plant(actuator=Actuator(lag=1e-9))))
+api("SimulationConfig", "speed-loop lag_time 1e-9 (1e8 substeps)", lambda: SimulationConfig(
+    plant=Plant(speed_interface=SpeedInterface(enabled=True, loop="lag", lag_time=1e-9)), controller=Controller(command="speed")))
 api("SimulationConfig", "max_step 1e-9", lambda: SimulationConfig(max_step=1e-9))
 api("SimulationConfig", "ts 1e-7 (8e8 samples)", lambda: SimulationConfig(ts=1e-7))
 api("SimulationConfig", "ts not a multiple of the speed loop", lambda: SimulationConfig(
@@ -104,7 +128,7 @@ api("from_dict", "string number", lambda: SimulationConfig.from_dict({**D, "ts":
 api("from_dict", "not a dict", lambda: SimulationConfig.from_dict([1, 2]))
 
 # --- campaigns
-for name, rng in [("lookahead", (-0.1, 0.1)), ("lag", (1e-9, 1e-9)), ("lag", (0.0, 0.02)), ("mass", (0.0, 1.0)),
+for name, rng in [("lookahead", (-0.1, 0.1)), ("lag", (-0.01, 0.02)), ("mass", (0.0, 1.0)),
                   ("mass", (4.0, 3.0)), ("mass", (3.0, math.nan)), ("kd", (0.0, math.inf)), ("mas", (3.0, 4.0)),
                   ("gain", (0.5, 1.0)), ("kp", (-9.17, 9.17)), ("command_latency", (0.0, 0.06)), ("torque_limit", (0.0, 1.0)),
                   ("x0", (-math.inf, 0.0)), ("law.kp", (-1.0, 2.0)), ("law.nope", (1.0, 2.0))]:
@@ -145,7 +169,7 @@ B = ["batch", "--controller", "pid", "--t-end", "1", "--out", out]
 for extra in (["--runs", "0"], ["--runs", "1e3"], ["--runs", "1000000000"], ["--runs", "2", "--chunk-size", "1e12"],
               ["--runs", "2", "--chunk-size", "1000000000000"], ["--runs", "2", "--chunk-size", "0"],
               ["--runs", "2", "--record", "3"], ["--runs", "2", "--record", "-1"], ["--runs", "2", "--seed", "-1"],
-              ["--runs", "2", "--vary", "lag=1e-9:1e-9"], ["--runs", "2", "--vary", "lookahead=-0.1:0.1"],
+              ["--runs", "2", "--vary", "lag=-0.01:0.02"], ["--runs", "2", "--vary", "lookahead=-0.1:0.1"],
               ["--runs", "2", "--vary", "mass"], ["--runs", "2", "--vary", "mass=a:b"], ["--runs", "2", "--vary", "mass=1:2:3"],
               ["--runs", "2", "--vary", "mass=3:4", "--vary", "mass=3:4"], ["--runs", "2", "--workers", "2"],
               ["--runs", "2", "--engine", "dask", "--workers", "0"], ["--runs", "2", "--engine", "spark"]):
