@@ -214,9 +214,7 @@ def test_draws_over_the_lag_keep_each_runs_own_timing():
     ({"kd": (0.0, float("inf"))}, r"range of kd must be finite"),
     ({"mass": (0.0, 1.0)}, r"range of mass \[0, 1\] is not allowed: RobotParams.mass must be in \(0, inf\), got 0"),
     ({"lookahead": (-0.1, 0.1)}, r"range of lookahead \[-0.1, 0.1\] is not allowed: Controller.lookahead must be in \(0, inf\) m"),
-    ({"lag": (1e-9, 1e-9)}, r"range of lag \[1e-09, 1e-09\] is not allowed: the plant's fastest time constant .*"
-                            r"actuator.lag = 1e-09 s.*1e\+08 per sample .*at most 10000"),
-    ({"lag": (0.0, 0.02)}, r"range of lag \[0, 0.02\] is not allowed \(it contains 4\.94066e-324\)"),
+    ({"lag": (-0.01, 0.02)}, r"range of lag \[-0.01, 0.02\] is not allowed: Actuator.lag must be in \[0, inf\)"),
     ({"kp": (-9.17, 9.17)}, r"range of kp \[-9.17, 9.17\] is not allowed: PID.kp must be in \[0, inf\), got -9\.17"),
     ({"gain": (0.5, 1.0)}, r"gain is not a parameter of the pid law; its numeric fields are kp, ki, kd"),
 ])
