@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", choices=tuple(SCENARIOS), default="ideal",
                      help="plant: the nominal Koala, or the Koala with a lab's imperfections "
                           "(default: %(default)s)")
+    sim.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic",
+                     help="the compiled analytic plant, or the MuJoCo Koala (needs ismc[mujoco]; the "
+                          "controller's traction model is then the MJCF's) (default: %(default)s)")
     sim.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of samples (default: the reference's length)")
     sim.add_argument("--ts", type=_positive_float, default=0.05, metavar="S",
@@ -83,6 +86,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
                      help="keep each wheel within the floor's grip as the controller models it, or "
                           "the driver's limit alone (default: %(default)s)")
+    rep.add_argument("--workers", type=int, default=2, metavar="N",
+                     help="processes the --plant mujoco runs are spread over (default: %(default)s)")
     rep.add_argument("--no-progress", action="store_true",
                      help="no progress lines on stderr (one per step by default)")
     rep.set_defaults(parser=rep)
@@ -168,11 +173,20 @@ def _simulate(args, ap) -> int:
             check_output_dir("--out", args.out)
         cfg = paper_experiment(args.controller, args.scenario, reference=reference, ts=args.ts,
                                t_end=args.t_end, seed=args.seed)
-        result = simulate(cfg)  # refuses a record that will not fit in memory before running
+        if args.plant == "mujoco":  # as `ismc reproduce --plant mujoco` runs it
+            from ismc.plants.mujoco_koala import prepare, simulate_mujoco
+            cfg = prepare(cfg)
+            try:
+                result = simulate_mujoco(cfg)  # refuses what the MuJoCo plant does not model, up front
+            except ParameterError as exc:
+                raise ParameterError(f"--plant mujoco: {exc}") from None
+        else:
+            result = simulate(cfg)  # refuses a record that will not fit in memory before running
     except ParameterError as exc:
         ap.error(as_flags(str(exc), ("t_end", "ts", "seed")))
     m = compute_metrics(result, transient_s=cfg.transient_s)
-    print(f"{args.controller} on {args.reference}, scenario {args.scenario}, "
+    on = " on the MuJoCo plant" if args.plant == "mujoco" else ""
+    print(f"{args.controller} on {args.reference}, scenario {args.scenario}{on}, "
           f"{cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
     print(format_metrics({args.controller: m}))
     if args.out:
@@ -291,7 +305,7 @@ def _dispatch(argv) -> int:
         try:
             check_output_dir("--out", args.out)
             reproduce(args.out, scenario=args.scenario, echo=print, plant=args.plant,
-                      torque_limit=args.torque_limit,
+                      torque_limit=args.torque_limit, workers=args.workers,
                       progress=None if args.no_progress else _progress, command=command)
         except ParameterError as exc:
             args.parser.error(str(exc))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import ismc
 from ismc.experiments.scenarios import SCENARIOS, paper_experiment
-from ismc.errors import check_choice
+from ismc.errors import check_choice, check_int_range
 from ismc.simulation.metrics import compute_metrics
 from ismc.simulation.simulate import simulate
 
@@ -132,7 +132,8 @@ def narrative(metrics: dict, scenario: str, ismc_result=None) -> str:
 
 def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=print, progress=None,
               t_end: float | None = None, transient_s: float | None = None,
-              command: str | None = None, plant: str = "analytic", torque_limit: str = "traction") -> dict:
+              command: str | None = None, plant: str = "analytic", torque_limit: str = "traction",
+              workers: int = 2) -> dict:
     """Run, store, plot and report. Returns the metrics dict written to metrics.json.
 
     Parameters
@@ -156,6 +157,9 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     torque_limit : str
         "traction" (default: each wheel kept within the floor's grip as the controller models
         it) or "driver" (the driver's limit alone).
+    workers : int
+        Processes the MuJoCo runs are spread over (default 2; the analytic runs are compiled and
+        run in this process).
     """
     from ismc.io.store import load_result, save_result, write_json_atomic
     from ismc.report.figures import paper_figures, save_figures
@@ -165,14 +169,14 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     say = progress if progress is not None else (lambda line: None)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("plant", plant, ("analytic", "mujoco"))
+    check_int_range("workers", workers, 1, 256)
     out = Path(out_dir)
     t0 = time.perf_counter()
     cfgs = configs(scenario, t_end=t_end, transient_s=transient_s,
                    torque_limit=torque_limit)  # checks t_end before any work
     if plant == "mujoco":
-        from ismc.plants.mujoco_koala import simulate_mujoco, simulate_mujoco_batch, traction_aware
-        if torque_limit == "traction":
-            cfgs = {n: c.replace(controller=traction_aware(c.controller)) for n, c in cfgs.items()}
+        from ismc.plants.mujoco_koala import prepare, simulate_mujoco, simulate_mujoco_batch
+        cfgs = {n: prepare(c, torque_limit) for n, c in cfgs.items()}
         simulate_one = simulate_mujoco
     else:
         simulate_one = simulate
@@ -184,7 +188,7 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     if plant == "mujoco":  # in parallel over the cores: each run is a Python loop over MuJoCo steps
         say(f"[1/{steps}] {', '.join(cfgs)}: simulating {cfgs['pid'].end_time:g} s on MuJoCo ({scenario}) ...")
         t_run = time.perf_counter()
-        results = dict(zip(cfgs, simulate_mujoco_batch(list(cfgs.values()), workers=2)))
+        results = dict(zip(cfgs, simulate_mujoco_batch(list(cfgs.values()), workers=workers)))
         say(f"[{len(cfgs)}/{steps}] {', '.join(r.status for r in results.values())} in {time.perf_counter() - t_run:.2f} s")
     for i, (name, cfg) in enumerate(cfgs.items(), 1):
         if plant == "mujoco":

@@ -25,15 +25,25 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
            each other in a turn: the driven wheels then creep and odometry over-reads the heading by
            3 % in a gentle turn (measured, docs/mujoco.md); the ellipsoid's 0.3 %.
            Rolling radius 41.9 mm = 5850 pulses x 0.045 mm / 2 pi (K-Team): the effective radius,
-           so encoder counts map to distance as on the robot.
+           so encoder counts map to distance as on the robot. MuJoCo puts the contact point halfway
+           into the penetration, so a wheel sunk by d rolls on R - d/2: the geom's radius is
+           41.963 mm, 41.9 mm plus half the middle wheels' 0.126 mm sink under their load (model_facts
+           measures the rolling radius, 41.900 mm; with a 41.9 mm geom the wheels rolled on 41.84 mm and
+           odometry over-read every distance and every turn by 0.15 %, docs/mujoco.md).
            condim 3 (sliding only, no torsional or rolling friction): rolling resistance is inside
            the driven joints' frictionloss (koala-lab lumps it with the gearbox), so contact rolling
            friction would count it twice; a single-point contact has no patch to spin, and the
            spin resistance of a 20 mm tread (about 0.01 N m) is below the gearbox friction.
            priority 1: the wheel's friction is used, not the max with the floor's. -->
-      <geom type="ellipsoid" size="0.0419 0.01 0.0419" condim="3" priority="1" mass="0.06"
+      <geom type="ellipsoid" size="0.041963 0.01 0.041963" condim="3" priority="1" mass="0.06"
             rgba="0.1 0.1 0.1 1"/>
       <!-- 60 g per wheel: rubber tyre plus hub of a 84 x 20 mm wheel. -->
+    </default>
+    <default class="suspension">
+      <!-- an outer wheel's vertical travel: spring 1000 N/m about springref 0.25 mm (the preload that
+           gives the outer wheels their 5 % of the weight), damper 30 N s/m (the chassis' pitch mode on
+           the four springs, about 5 Hz, near half-critically damped), 5 mm of travel each way. -->
+      <joint type="slide" axis="0 0 1" stiffness="1000" springref="0.00025" damping="30" range="-0.005 0.005"/>
     </default>
   </default>
 
@@ -71,28 +81,36 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
 
       <!-- outer wheels, 0.10 m ahead and behind (three 84 mm wheels in a 30 cm body), geared to their
            side's middle wheel (the equality constraints below: the Koala drives its three wheels per
-           side together), rubber like the middle pair. Their hubs sit 0.115 mm higher than the middle
-           ones: the lowered middle axle that lets a six-wheel skid-steer turn (koala-lab: 47.5 % of
-           the weight on each middle wheel, docs/koala-lab.md): with the contacts' 0.13 mm sink under
-           a middle wheel's load the outer four then carry 5.6 % of the weight between them
-           (model_facts measures 0.472 per middle wheel; 0.01 mm more or less moves it by 0.013). With all
-           six wheels level they carry 2/3 of it, their sideways scrub in a turn (4 mu N a = 1.9 N m)
-           is more than the 0.3 N m drivers can overcome with margin, and the robot cannot follow
-           the eight (docs/mujoco.md). No damping of their own: the gear train's is in the middle
-           joint's. -->
-      <body name="wheel_fr" pos="0.10 -0.16 0.000115">
+           side together), rubber like the middle pair. Each rides on a vertical spring-damper (slide
+           joint susp_*): 1000 N/m, 30 N s/m, preloaded so that the outer four carry 5 % of the weight
+           between them (model_facts measures 0.475 per middle wheel, koala-lab's middle_share). This is
+           the lowered middle axle that lets a six-wheel skid-steer turn (docs/koala-lab.md), with the
+           compliance of the outer tyres and hubs lumped into one damped spring. With rigid hubs raised
+           by 0.1 mm instead (the previous model), the load split rested on the contacts' 0.1 mm sink:
+           the chassis rocked on the middle axle, the outer wheels tapped the floor at ~60 Hz with up to
+           20 N, unloading the middle wheel of that side to nothing, and the middle wheels slid in every
+           sharp turn (0.5 deg of odometry heading error per lobe of the eight, docs/mujoco.md). The
+           spring keeps each outer load within 0.3-1.6 N. With all six wheels level and rigid they carry
+           2/3 of the weight, their sideways scrub in a turn (4 mu N a = 1.9 N m) is more than the 0.3 N m
+           drivers can overcome with margin, and the robot cannot follow the eight. No damping of their
+           own on the hinges: the gear train's is in the middle joint's. -->
+      <body name="wheel_fr" pos="0.10 -0.16 0">
+        <joint name="susp_fr" class="suspension"/>
         <joint name="wheel_fr" type="hinge" axis="0 1 0"/>
         <geom class="wheel" friction="0.8 0 0"/>
       </body>
-      <body name="wheel_fl" pos="0.10 0.16 0.000115">
+      <body name="wheel_fl" pos="0.10 0.16 0">
+        <joint name="susp_fl" class="suspension"/>
         <joint name="wheel_fl" type="hinge" axis="0 1 0"/>
         <geom class="wheel" friction="0.8 0 0"/>
       </body>
-      <body name="wheel_rr" pos="-0.10 -0.16 0.000115">
+      <body name="wheel_rr" pos="-0.10 -0.16 0">
+        <joint name="susp_rr" class="suspension"/>
         <joint name="wheel_rr" type="hinge" axis="0 1 0"/>
         <geom class="wheel" friction="0.8 0 0"/>
       </body>
-      <body name="wheel_rl" pos="-0.10 0.16 0.000115">
+      <body name="wheel_rl" pos="-0.10 0.16 0">
+        <joint name="susp_rl" class="suspension"/>
         <joint name="wheel_rl" type="hinge" axis="0 1 0"/>
         <geom class="wheel" friction="0.8 0 0"/>
       </body>

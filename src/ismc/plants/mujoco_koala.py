@@ -23,9 +23,10 @@ one run, with `plant.robot` replaced by the MJCF's own mass, yaw inertia, wheel 
 (`model_facts`), the values the odometry ("true" geometry) and the metrics use.
 
 The plant's `traction` layer is the analytic plant's model of the contact; here the contact is
-MuJoCo's own (the MJCF's), so that layer's values are not used. Not supported on this plant (a
-one-line ParameterError says so): the speed interface, torque disturbances, sensor noise and
-whole-sample measurement delay.
+MuJoCo's own (the MJCF's), so that layer's values are not used (and a traction layer on another
+floor than the MJCF's, a different mu such as koala-lab-slippery's, is refused rather than
+ignored). Not supported on this plant (a one-line ParameterError says so): the speed interface,
+torque disturbances, sensor noise and whole-sample measurement delay.
 """
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ import numpy as np
 
 from ismc.control.controller import Controller
 from ismc.control.linearization import output
-from ismc.errors import ParameterError, check_int_range, check_positive
+from ismc.errors import ParameterError, check_choice, check_int_range, check_positive
 from ismc.models.plant import Plant
 from ismc.models.robot import RobotParams
 from ismc.references.trajectories import evaluate_reference
@@ -91,7 +92,9 @@ def traction_torque_limit(mu: float, mass: float, driven_share: float, wheel_rad
 @dataclass(frozen=True)
 class ModelFacts:
     """What the MJCF amounts to, measured from it: total mass [kg], yaw inertia about P [kg m^2],
-    driven wheel rolling radius [m], distance between the driven wheels [m], sliding friction
+    driven wheel rolling radius under the robot's weight at rest [m] (the geom's radius minus half
+    its contact penetration: the radius a wheel's encoder counts distance on), distance between
+    the driven wheels [m], sliding friction
     of the driven tyres [-], share of the weight on one driven wheel at rest [-]
     (contact normal forces after settling), and the MuJoCo time step [s]."""
 
@@ -128,18 +131,23 @@ def model_facts(path: str | None = None) -> ModelFacts:
     mj.mj_fullM(m, d, full)
     yaw = float(full[5, 5])  # free joint's z rotation: about the body origin P, the whole robot
     geoms = [m.geom(name).id for name in DRIVEN]
-    radius = float(m.geom_size[geoms[0], 0])
     axle = float(abs(m.body(DRIVEN[0]).pos[1] - m.body(DRIVEN[1]).pos[1]))
     mu = float(m.geom_friction[geoms[0], 0])
-    normal = 0.0
+    normal, rolling = 0.0, []
     force = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
         if c.geom1 in geoms or c.geom2 in geoms:
             mj.mj_contactForce(m, d, i, force)
             normal += force[0]
+            # MuJoCo's contact point is halfway into the penetration (dist < 0): that point of the
+            # wheel is the one at rest on the floor, so the wheel rolls on its radius minus dist / 2
+            rolling.append(float(m.geom_size[c.geom2 if c.geom2 in geoms else c.geom1, 0]) + 0.5 * float(c.dist))
+    if len(rolling) != 2:
+        raise ParameterError(f"the MJCF's driven wheels must touch the floor in one point each after settling, "
+                             f"found {len(rolling)} contacts")
     share = normal / 2.0 / (mass * -m.opt.gravity[2])
-    return ModelFacts(mass=mass, yaw_inertia=yaw, wheel_radius=radius, axle_length=axle, mu=mu,
+    return ModelFacts(mass=mass, yaw_inertia=yaw, wheel_radius=float(np.mean(rolling)), axle_length=axle, mu=mu,
                       driven_share=float(share), timestep=float(m.opt.timestep))
 
 
@@ -150,6 +158,17 @@ def traction_aware(controller: Controller, facts: ModelFacts | None = None) -> C
     mu share m g R of the controller's nominal model, both wheels scaled alike."""
     facts = facts or model_facts()
     return dataclasses.replace(controller, traction_mu=facts.mu, driven_share=facts.driven_share)
+
+
+def prepare(config: SimulationConfig, torque_limit: str = "traction", *,
+            facts: ModelFacts | None = None) -> SimulationConfig:
+    """`config` as ``--plant mujoco`` runs it (`ismc simulate`, `ismc reproduce`): with
+    torque_limit "traction" the controller's traction model is the MJCF's (`traction_aware`),
+    with "driver" the controller is left as given (the driver's limit alone)."""
+    check_choice("torque_limit", torque_limit, ("traction", "driver"))
+    if torque_limit == "driver":
+        return config
+    return config.replace(controller=traction_aware(config.controller, facts))
 
 
 # --------------------------------------------------------------------------- the physics
@@ -209,7 +228,8 @@ class KoalaSim:
         self.tau = [0.0, 0.0]
         self._phi0 = [0.0, 0.0]
         self._theta = 0.0
-        self._radius = float(m.geom_size[m.geom(DRIVEN[0]).id, 0])
+        self._geom_radius = float(m.geom_size[m.geom(DRIVEN[0]).id, 0])
+        self._radius = model_facts(path).wheel_radius  # rolling radius, for the initial wheel speeds
         self._half_axle = 0.5 * abs(m.body(DRIVEN[0]).pos[1] - m.body(DRIVEN[1]).pos[1])
 
     def reset(self, pose, velocity=(0.0, 0.0)) -> None:
@@ -218,7 +238,7 @@ class KoalaSim:
         mj, m, d = self._mj, self.model, self.data
         mj.mj_resetData(m, d)
         x, y, th = (float(q) for q in pose)
-        d.qpos[0:3] = (x, y, self._radius)
+        d.qpos[0:3] = (x, y, self._geom_radius)
         d.qpos[3:7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
         d.ctrl[:] = 0.0
         for _ in range(int(round(SETTLE_S / self.h))):
@@ -305,7 +325,14 @@ def simulate_mujoco(config: SimulationConfig, *, path: str | None = None) -> Sim
     layout (N_REC columns, rows k = 0..N at t_k = k ts) and kernel_metrics from the same fold."""
     if not isinstance(config, SimulationConfig):
         raise ParameterError(f"config must be a SimulationConfig, got {type(config).__name__}")
+    from ismc.resources import check_memory
+    check_memory(f"a MuJoCo record of {config.n_samples} samples", (config.n_samples + 1) * L.N_REC * 8,
+                 "use a shorter t_end")
     facts = model_facts(path)
+    tr = config.plant.traction
+    if tr.enabled and abs(tr.mu - facts.mu) > 1e-9:
+        raise ParameterError(f"plant.traction.mu = {tr.mu:g} is not the MJCF's tyre friction ({facts.mu:g}): the "
+                             f"MuJoCo plant's contact is its own; give it an MJCF of that floor (path=...)")
     cfg = mujoco_config(config, facts)
     sim = KoalaSim(cfg.plant, path=path)
     ts, n = cfg.ts, cfg.n_samples
