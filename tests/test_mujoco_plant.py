@@ -33,11 +33,8 @@ def strong_actuator():
 
 
 def contact_slip(sim: mk.KoalaSim) -> np.ndarray:
-    """Driven wheels' rim speed minus the chassis speed at their contact (right, left) [m/s]."""
-    x = sim.state()
-    half = 0.5 * mk.model_facts().axle_length
-    rr, rl = sim.rim_speeds()
-    return np.array([rr - (x[L.X_V] + half * x[L.X_W]), rl - (x[L.X_V] - half * x[L.X_W])])
+    """Driven wheels' rim speed minus the chassis speed at their floor points (right, left) [m/s]."""
+    return np.array(sim.rim_speeds()) - np.array(sim.contact_speeds())
 
 
 def odometry_error(plant, states) -> np.ndarray:
@@ -56,8 +53,9 @@ def test_traction_limit_formula_and_model():
     f = mk.model_facts()
     assert f.mass == pytest.approx(3.6)
     assert f.yaw_inertia == pytest.approx(0.060, rel=0.01)
-    assert f.wheel_radius == 0.0419 and f.axle_length == pytest.approx(0.32)
-    assert 0.46 < f.driven_share < 0.49   # the lowered middle axle: koala-lab's 0.475
+    # the rolling radius under load (geom radius minus half the sink): K-Team's 41.9 mm to 1 um
+    assert f.wheel_radius == pytest.approx(0.0419, abs=1e-6) and f.axle_length == pytest.approx(0.32)
+    assert f.driven_share == pytest.approx(0.475, abs=0.002)   # the lowered middle axle: koala-lab's 0.475
     assert 0.5 < f.traction_limit < 0.6   # a middle wheel's grip, above the driver's 0.3 N m
     with pytest.raises(ParameterError, match="driven_share must be in"):
         mk.traction_torque_limit(0.8, 3.6, 0.7, 0.0419)
@@ -78,30 +76,33 @@ def test_agrees_with_analytic_plant_on_gentle_open_loop():
     assert abs(travelled(m) - travelled(a)) < POS_TOL * travelled(a)
 
 
-@pytest.mark.parametrize("torque, slips", [(0.15, False), (1.0, True)])
-def test_slip_above_traction_limit_only(torque, slips):
-    limit = 0.8 * 0.5 * 3.6 * mk.GRAVITY * mk.model_facts().wheel_radius  # a side's three wheels, straight
+@pytest.mark.parametrize("torque, slips", [(0.1, False), (0.6, True)])
+def test_slip_above_traction_limit_only(torque, slips, tmp_path):
+    # on a floor of little grip (mu 0.35): on rubber's 0.8 a torque above a side's grip (0.59 N m)
+    # lifts the middle wheels (a wheelie on the rear springs) before the wheels can spin much
+    path = _slippery_model(tmp_path)
+    limit = 0.35 * 0.5 * 3.6 * mk.GRAVITY * mk.model_facts(path).wheel_radius  # a side's three wheels, straight
     assert (torque > limit) == slips
-    sim = mk.KoalaSim(strong_actuator())
+    sim = mk.KoalaSim(strong_actuator(), path=path)
     sim.reset((0.0, 0.0, 0.0))
     peak = 0.0
     for _ in range(10):  # 0.5 s from rest, both wheels alike
         sim.advance((torque, torque), (torque, torque), 50, latency_steps=0)
         peak = max(peak, float(np.max(np.abs(contact_slip(sim)))))
     if slips:
-        assert peak > 0.05  # the wheels spin: rim runs ahead of the chassis (7.9 cm/s measured)
+        assert peak > 0.05  # the wheels spin: the rim runs ahead of the chassis
     else:
         assert peak < 2e-3  # rolling, up to MuJoCo's soft-friction creep
 
 
-def test_odometry_error_grows_only_while_slipping():
+def test_odometry_error_grows_only_while_slipping(tmp_path):
     plant = strong_actuator()
-    phases = [(0.05, 6), (1.2, 10), (0.0, 20)]  # creep 0.3 s, spin 0.5 s, coast 1 s
+    phases = [(0.05, 6), (0.6, 10), (0.0, 20)]  # creep 0.3 s, spin 0.5 s, coast 1 s (mu 0.35 floor)
     cmd = np.concatenate([np.full((n, 2), tq) for tq, n in phases])
-    err = odometry_error(plant, mk.open_loop_mujoco(plant, cmd, TS))
+    err = odometry_error(plant, mk.open_loop_mujoco(plant, cmd, TS, path=_slippery_model(tmp_path)))
     a, b = phases[0][1], phases[0][1] + phases[1][1]
     assert err[a] < 2e-3                 # before the spin: quantization and creep only
-    assert err[b] - err[a] > 1e-3        # during it: the rim runs ahead (1.8 mm measured)
+    assert err[b] - err[a] > 1e-3        # during it: the rim runs ahead
     assert abs(err[-1] - err[b]) < 2e-3  # after it: the offset is kept, not grown
 
 
@@ -147,7 +148,7 @@ def test_closed_loop_gives_a_valid_result(tmp_path):
     m = compute_metrics(r, transient_s=5.0)
     assert m["max_error_m"] == pytest.approx(r.kernel_metrics["max_error_m"])
     assert np.hypot(*r.error[-1]) < 0.5 * np.hypot(*r.error[0])  # converging from the 0.9 m start
-    assert r.measurement[0, 0] == 0.0 and abs(r.state[-1, L.X_X] - r.measurement[-1, 0]) < 0.01
+    assert abs(r.measurement[0, 0]) < 1e-12 and abs(r.state[-1, L.X_X] - r.measurement[-1, 0]) < 0.01
     from ismc.io.store import load_result, save_result
     back = load_result(save_result(r, tmp_path / "run"))
     np.testing.assert_array_equal(back.record, r.record)

@@ -43,7 +43,7 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
       <!-- an outer wheel's vertical travel: spring 1000 N/m about springref 0.25 mm (the preload that
            gives the outer wheels their 5 % of the weight), damper 30 N s/m (the chassis' pitch mode on
            the four springs, about 5 Hz, near half-critically damped), 5 mm of travel each way. -->
-      <joint type="slide" axis="0 0 1" stiffness="1000" springref="0.00025" damping="30" range="-0.005 0.005"/>
+      <joint type="slide" axis="0 0 1" stiffness="5000" springref="0.00013" damping="60" range="-0.005 0.005"/>
     </default>
   </default>
 

@@ -231,6 +231,7 @@ class KoalaSim:
         self._geom_radius = float(m.geom_size[m.geom(DRIVEN[0]).id, 0])
         self._radius = model_facts(path).wheel_radius  # rolling radius, for the initial wheel speeds
         self._half_axle = 0.5 * abs(m.body(DRIVEN[0]).pos[1] - m.body(DRIVEN[1]).pos[1])
+        self._chassis = m.body("chassis").id
 
     def reset(self, pose, velocity=(0.0, 0.0)) -> None:
         """Place the robot at pose (x, y, theta), let it settle on its wheels (SETTLE_S, no torque),
@@ -282,6 +283,20 @@ class KoalaSim:
     def rim_speeds(self) -> tuple[float, float]:
         """Driven wheels' rim speeds R phi' (right, left) [m/s]."""
         return (self.data.qvel[self._dr[0]] * self._radius, self.data.qvel[self._dr[1]] * self._radius)
+
+    def contact_speeds(self) -> tuple[float, float]:
+        """Forward speed of the chassis at the driven wheels' floor points, below their axles
+        (right, left) [m/s]: what each rim speed must match for the wheel to roll. It is P's
+        v +- (D/2) omega plus what the chassis' pitch and roll add at the floor, which the springs
+        of the outer wheels let it do under acceleration."""
+        d = self.data
+        rot = d.xmat[self._chassis].reshape(3, 3)
+        w = rot @ d.qvel[3:6]  # the free joint's angular velocity is in the body frame
+        out = []
+        for y in (-self._half_axle, self._half_axle):
+            arm = rot @ np.array([0.0, y, -self._geom_radius])
+            out.append(float((d.qvel[0:3] + np.cross(w, arm)) @ rot[:, 0]))
+        return out[0], out[1]
 
     def advance(self, old, new, n_steps: int, *, latency_steps: int | None = None) -> None:
         """n_steps MuJoCo steps with the command `old` (right, left) [N m] for the first
@@ -411,12 +426,14 @@ def simulate_mujoco_batch(configs, *, workers: int = 2) -> list[SimulationResult
 
 # --------------------------------------------------------------------------- open loop
 
-def open_loop_mujoco(plant: Plant, commands, ts: float, *, pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+def open_loop_mujoco(plant: Plant, commands, ts: float, *, pose=(0.0, 0.0, 0.0),
+                     path: str | None = None) -> np.ndarray:
     """MuJoCo plant driven open loop: commands (N, 2) wheel torques (right, left) [N m], each
-    held over one sample of ts [s] (no latency). Returns the state (N + 1, N_STATE) at t_k = k ts."""
+    held over one sample of ts [s] (no latency), on the MJCF at `path` (default: koala.xml).
+    Returns the state (N + 1, N_STATE) at t_k = k ts."""
     cmd = np.asarray(commands, dtype=float)
     check_positive("ts", ts)
-    sim = KoalaSim(plant)
+    sim = KoalaSim(plant, path=path)
     steps = _steps_per_sample(ts, sim.h)
     sim.reset(pose)
     out = np.zeros((cmd.shape[0] + 1, L.N_STATE))
