@@ -1,11 +1,12 @@
-"""Print the validation tables of docs/mujoco.md: the MuJoCo Koala against the analytic koala-lab
-plant, open loop (torque steps and sinusoids, same commands held over Ts = 0.05 s), and the
+"""Print the validation tables of docs/mujoco.md: the MuJoCo Koala against the analytic plant with
+the same physical content (koala-lab-traction: koala-lab plus the wheel trains' inertia, the
+outer wheels' turning resistance and LuGre treads), open loop (torque steps and sinusoids, same commands held over Ts = 0.05 s), and the
 closed-loop ISMC with the driver and the traction-aware torque limit. `python docs/make_mujoco_validation.py`"""
 import time
 
 import numpy as np
 
-from ismc.experiments.scenarios import koala_lab, paper_experiment
+from ismc.experiments.scenarios import koala_lab, koala_lab_traction, paper_experiment
 from ismc.plants import mujoco_koala as mk
 from ismc.simulation import layout as L
 
@@ -25,12 +26,12 @@ def runs():
 
 def main():
     f = mk.model_facts()
-    print(f"model: mass {f.mass:.3f} kg, Izz {f.yaw_inertia:.4f} kg m^2, R {f.wheel_radius} m, axle {f.axle_length} m, "
+    print(f"model: mass {f.mass:.3f} kg, Izz {f.yaw_inertia:.4f} kg m^2, rolling radius {1000 * f.wheel_radius:.4f} mm, axle {f.axle_length} m, "
           f"driven share {f.driven_share:.4f}, traction limit {f.traction_limit:.4f} N m")
     print("\n| open-loop run (6 s) | max dv [m/s] (of peak v) | max dw [rad/s] (of peak w) | end-pose gap [cm, deg] | peak driven-wheel slip [m/s] |")
     print("|---|---|---|---|---|")
     for name, cmd in runs().items():
-        a = mk.open_loop_analytic(koala_lab(), cmd, TS)
+        a = mk.open_loop_analytic(koala_lab_traction(), cmd, TS)
         m = mk.open_loop_mujoco(koala_lab(), cmd, TS)
         dv = np.max(np.abs(m[:, L.X_V] - a[:, L.X_V])); pv = np.max(np.abs(a[:, L.X_V]))
         dw = np.max(np.abs(m[:, L.X_W] - a[:, L.X_W])); pw = np.max(np.abs(a[:, L.X_W]))

@@ -170,3 +170,16 @@ def test_unsupported_layers_are_refused():
         mk.simulate_mujoco(bad)
     with pytest.raises(ParameterError, match="workers must be"):
         mk.simulate_mujoco_batch([cfg], workers=0)
+
+
+def test_ismc_meets_the_issue_criterion_on_mujoco():
+    """Issue 9's done criterion on the MuJoCo Koala: the boundary-layer ISMC, q(0) = (0, 0, 0),
+    encoder odometry, traction-aware (as `ismc reproduce --plant mujoco`), max error after the
+    transient <= 1 cm (0.89 cm measured) with odometry that stays within 3 mm of the truth
+    (1.2 mm at 80 s measured: the wheels roll on the radius their encoders count on, and the
+    outer wheels' springs keep the middle ones loaded, docs/mujoco.md)."""
+    r = mk.simulate_mujoco(mk.prepare(paper_experiment("ismc", "koala-lab")))
+    assert r.status == "ok" and r.samples_done == 1600
+    assert r.kernel_metrics["max_error_after_transient_m"] <= 0.010
+    odometry = np.hypot(*(r.measurement[:, :2] - r.state[:, :2]).T)
+    assert odometry.max() < 0.003
