@@ -7,17 +7,19 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
 20 ms torque lag (they are not here). -->
 <mujoco model="koala">
   <compiler angle="radian" autolimits="true"/>
-  <!-- 1 ms: half of it moves the 80-s ISMC run by < 0.1 mm (docs/mujoco.md); 2 ms is still stable but
-       the 11 ms latency and the 20 ms lag are then resolved in only 5 and 10 steps.
-       implicitfast: joint damping integrated implicitly, cheap for a 13-dof model.
+  <!-- 1 ms: half of it moves the 80-s ISMC run by 0.1 mm (0.89 -> 0.90 cm, docs/mujoco.md); 2 ms is
+       still stable but the 11 ms latency and the 20 ms lag are then resolved in only 5 and 10 steps.
+       implicitfast: joint and suspension damping integrated implicitly, cheap for a 16-dof model.
        elliptic cone + impratio 10: the friction limit is the true circle mu N, and friction
        constraints are 10x harder than normal ones, so a rolling wheel creeps far less (MuJoCo's
-       friction is soft: a traction force needs a small slip velocity). -->
+       friction is soft: a traction force needs a small slip velocity). noslip_iterations 10: the
+       noslip pass removes the rest of that creep; without it the ISMC's odometry is 1.0 cm off at
+       80 s (ISMC 1.79 cm instead of 0.89), with 30 iterations nothing changes (docs/mujoco.md). -->
   <option timestep="0.001" integrator="implicitfast" cone="elliptic" impratio="10" noslip_iterations="10" gravity="0 0 -9.81"/>
 
   <default>
-    <!-- solref 0.01 s, damping ratio 1: 0.2 mm sink under a wheel's load; stiffer would need a
-         shorter time step (MuJoCo wants timeconst >= 2 timestep). -->
+    <!-- solref 0.01 s, damping ratio 1: 0.126 mm sink under a middle wheel's load; stiffer would
+         need a shorter time step (MuJoCo wants timeconst >= 2 timestep). -->
     <geom solref="0.01 1" solimp="0.9 0.95 0.001"/>
     <default class="wheel">
       <!-- a thin ellipsoid (radius 41.9 mm in the wheel plane, 10 mm half-width): one contact point

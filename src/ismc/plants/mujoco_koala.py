@@ -2,8 +2,9 @@
 
 The body, the six wheels and the contacts are MuJoCo's (``koala.xml`` beside this file; every
 value's reason is in its comments and in docs/mujoco.md): traction comes from contact friction,
-so the driven wheels can spin, the robot can skid, and the four passive wheels scrub sideways in
-a turn, none of which the analytic plant (`ismc.simulation.kernel.plant_rhs`) has. Around the
+so the driven wheels can spin, the robot can skid, and the four outer wheels (geared to the
+middle ones, on springs) scrub sideways in a turn, which the analytic plant
+(`ismc.simulation.kernel.plant_rhs`) has only as its traction layer's lumped model. Around the
 body the layers of the config's `Plant` are applied in Python, per MuJoCo step (h = 1 ms):
 
     driver clip  u = clip(command, +-actuator.torque_limit)                      [N m]
