@@ -42,9 +42,11 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
       <!-- 60 g per wheel: rubber tyre plus hub of a 84 x 20 mm wheel. -->
     </default>
     <default class="suspension">
-      <!-- an outer wheel's vertical travel: spring 1000 N/m about springref 0.25 mm (the preload that
-           gives the outer wheels their 5 % of the weight), damper 30 N s/m (the chassis' pitch mode on
-           the four springs, about 5 Hz, near half-critically damped), 5 mm of travel each way. -->
+      <!-- an outer wheel's vertical travel: spring 5000 N/m about springref 0.13 mm (the preload that
+           gives the outer wheels their 5 % of the weight), damper 60 N s/m: the chassis' pitch mode on
+           the four springs (4 k a^2 = 200 N m/rad) at about 11 Hz, damping ratio about 0.4; 5 mm of
+           travel each way. 1000 N/m gave the same odometry (0.11 cm at 80 s) but let the chassis
+           pitch 30 mrad and lift its middle wheels under a 1.2 N m step. -->
       <joint type="slide" axis="0 0 1" stiffness="5000" springref="0.00013" damping="60" range="-0.005 0.005"/>
     </default>
   </default>
@@ -84,15 +86,15 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
       <!-- outer wheels, 0.10 m ahead and behind (three 84 mm wheels in a 30 cm body), geared to their
            side's middle wheel (the equality constraints below: the Koala drives its three wheels per
            side together), rubber like the middle pair. Each rides on a vertical spring-damper (slide
-           joint susp_*): 1000 N/m, 30 N s/m, preloaded so that the outer four carry 5 % of the weight
-           between them (model_facts measures 0.475 per middle wheel, koala-lab's middle_share). This is
+           joint susp_*): 5000 N/m, 60 N s/m, preloaded so that the outer four carry 5 % of the weight
+           between them (model_facts measures 0.4756 per middle wheel, koala-lab's middle_share 0.475). This is
            the lowered middle axle that lets a six-wheel skid-steer turn (docs/koala-lab.md), with the
            compliance of the outer tyres and hubs lumped into one damped spring. With rigid hubs raised
            by 0.1 mm instead (the previous model), the load split rested on the contacts' 0.1 mm sink:
            the chassis rocked on the middle axle, the outer wheels tapped the floor at ~60 Hz with up to
            20 N, unloading the middle wheel of that side to nothing, and the middle wheels slid in every
            sharp turn (0.5 deg of odometry heading error per lobe of the eight, docs/mujoco.md). The
-           spring keeps each outer load within 0.3-1.6 N. With all six wheels level and rigid they carry
+           springs keep each outer load within 0.3-1.7 N over the eight. With all six wheels level and rigid they carry
            2/3 of the weight, their sideways scrub in a turn (4 mu N a = 1.9 N m) is more than the 0.3 N m
            drivers can overcome with margin, and the robot cannot follow the eight. No damping of their
            own on the hinges: the gear train's is in the middle joint's. -->
