@@ -45,8 +45,10 @@ in docs/mujoco.md; the Python plant enforces the driver limit, the DC-motor enve
       <!-- an outer wheel's vertical travel: spring 5000 N/m about springref 0.13 mm (the preload that
            gives the outer wheels their 5 % of the weight), damper 60 N s/m: the chassis' pitch mode on
            the four springs (4 k a^2 = 200 N m/rad) at about 11 Hz, damping ratio about 0.4; 5 mm of
-           travel each way. 1000 N/m gave the same odometry (0.11 cm at 80 s) but let the chassis
-           pitch 30 mrad and lift its middle wheels under a 1.2 N m step. -->
+           travel each way. 1000 N/m (30 N s/m) gave the same odometry (0.11 cm at 80 s, ISMC 0.84 cm)
+           with five times the pitch under acceleration. Even at 5000 N/m a 1.2 N m step on both
+           wheels (four times the driver's limit) pitches the chassis 31 mrad and lifts the middle
+           wheels for about 0.1 s, a wheelie on the rear springs. -->
       <joint type="slide" axis="0 0 1" stiffness="5000" springref="0.00013" damping="60" range="-0.005 0.005"/>
     </default>
   </default>
