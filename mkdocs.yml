@@ -21,6 +21,7 @@ nav:
   - Guides:
       - Architecture: architecture.md
       - The koala-lab scenario: koala-lab.md
+      - The MuJoCo Koala: mujoco.md
       - Campaigns: campaigns.md
       - Hardware: hardware.md
       - Benchmarks: benchmarks.md
