@@ -20,7 +20,7 @@ odometry drifts exactly when a wheel slips), its torque command is held over the
 acts `link.command_latency` after the sampling
 instant (rounded to whole MuJoCo steps). The result is a `SimulationResult` with the analytic
 simulator's record layout, so metrics, figures and the report work unchanged; its config is the
-one run, with `plant.robot` replaced by the MJCF's own mass, yaw inertia, wheel radius and axle
+one run, with `plant.robot` replaced by the MJCF's own mass, yaw inertia, rolling radius and axle
 (`model_facts`), the values the odometry ("true" geometry) and the metrics use.
 
 The plant's `traction` layer is the analytic plant's model of the contact; here the contact is
