@@ -8,7 +8,7 @@ koala-lab runs, as one table, `compare.json` and a self-contained `compare.html`
 
 The default campaign is the one issue 8 judges the laws on: koala-lab, the paper's eight from
 q(0) = (0, 0, 0) for 80 s, mass uniform in 2.52-5.04 kg, Coulomb friction 0-0.1 N m per wheel,
-torque lag 1-50 ms, command latency 0-20 ms, 1000 runs, seed 11. Every law gets the very same
+torque lag 0-50 ms, command latency 0-20 ms, 1000 runs, seed 11. Every law gets the very same
 draws: `draw_configs` is called with the same ranges, runs and seed on each law's base config,
 and the draws and run seeds depend only on (ranges, runs, seed), never on the law (the json
 keeps each law's parameter columns so that can be checked). A law's campaign, its nominal run
@@ -44,9 +44,7 @@ __all__ = ["JUDGING_RANGES", "CompareSpec", "run_comparison", "format_table", "w
 
 #: The campaign of issue 8 that judges the laws (koala-lab otherwise).
 JUDGING_RANGES: Mapping[str, tuple[float, float]] = {
-    "mass": (2.52, 5.04), "coulomb": (0.0, 0.1), "lag": (0.001, 0.05), "command_latency": (0.0, 0.02)}
-# (lag from 1 ms, not 0: every value of a range must be valid, and a lag of a few microseconds
-# would need more than the 10 000 RK4 substeps per sample that ismc.simulation.timing allows)
+    "mass": (2.52, 5.04), "coulomb": (0.0, 0.1), "lag": (0.0, 0.05), "command_latency": (0.0, 0.02)}
 JUDGING_RUNS = 1000
 JUDGING_SEED = 11
 DEFAULT_TRANSIENT_S = 40.0
@@ -189,7 +187,7 @@ def run_comparison(spec: CompareSpec, *, progress: Callable[[str], object] | Non
       the process's CPU time; ``machine``: CPU count and the 1-minute load average at the start."""
     from ismc.experiments.parameters import draw_configs, parameter_value
     from ismc.report.provenance import provenance
-    from ismc.simulation.batch import simulate_batch
+    from ismc.simulation.batch import precompile, simulate_batch
 
     if not isinstance(spec, CompareSpec):
         raise ParameterError(f"spec must be a CompareSpec, got {type(spec).__name__}")
@@ -200,10 +198,15 @@ def run_comparison(spec: CompareSpec, *, progress: Callable[[str], object] | Non
     runs: dict[str, dict] = {}
     walls: dict[str, float] = {}
     names = [n for n, _, _ in spec.ranges]
+    drawn = {law: (draw_configs(spec.base_config(law), spec.range_dict, spec.runs, spec.seed),
+                   [spec.base_config(law, "ideal"), spec.base_config(law, "koala-lab")]) for law in spec.laws}
+    # on a cold cache compiling the laws' kernels is most of the time: all cores compile at once
+    compiled = precompile([c for configs, singles in drawn.values() for c in configs + singles])
+    if progress is not None and compiled:
+        progress(f"compiled {compiled} kernels in {time.perf_counter() - t_start:.1f} s")
     for law in spec.laws:
         t0 = time.perf_counter()
-        configs = draw_configs(spec.base_config(law), spec.range_dict, spec.runs, spec.seed)
-        singles = [spec.base_config(law, "ideal"), spec.base_config(law, "koala-lab")]
+        configs, singles = drawn[law]
         with warnings.catch_warnings():
             # numba notes, once per process, that one law's controller record is a "subtype" of
             # another's (they share the leading COMMON_FIELDS); harmless, and noise in a table
