@@ -165,6 +165,8 @@ for flag, values in [("--t-end", ["1e308", "0", "-1", "nan", "inf", "1.02", "abc
                      ("--scenario", ["mars"])]:
     for v in values:
         cli(f"simulate {flag} {v!r}", "simulate", flag, v)
+for extra in (["--scenario", "koala-speed"], ["--scenario", "koala-lab-slippery"], ["--ts", "0.0125"]):
+    cli(f"simulate --plant mujoco {' '.join(extra)}", "simulate", "--plant", "mujoco", "--t-end", "1", *extra)
 B = ["batch", "--controller", "pid", "--t-end", "1", "--out", out]
 for extra in (["--runs", "0"], ["--runs", "1e3"], ["--runs", "1000000000"], ["--runs", "2", "--chunk-size", "1e12"],
               ["--runs", "2", "--chunk-size", "1000000000000"], ["--runs", "2", "--chunk-size", "0"],
