@@ -4,6 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DOCS_STAMP := $(VENV)/.installed-docs
+MUTATION_STAMP := $(VENV)/.installed-mutation
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -16,7 +17,12 @@ $(DOCS_STAMP): $(STAMP)
 	$(BIN)/pip install --quiet -e '.[test,bench,docs]'
 	touch $(DOCS_STAMP)
 
-.PHONY: install demo test bench docs
+# cosmic-ray on top of the test install (the `mutation` extra)
+$(MUTATION_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,bench,mujoco,mutation]'
+	touch $(MUTATION_STAMP)
+
+.PHONY: install demo test bench docs mutation
 install: $(STAMP)
 
 demo: $(STAMP)
@@ -33,3 +39,11 @@ bench: $(STAMP)
 # Material theme about MkDocs 2, which is not a warning about this site.
 docs: $(DOCS_STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+# Mutation testing of the core numerics on a seeded random sample (docs/testing.md): one core,
+# one mutant at a time, each with fresh numba and kernel caches. Not part of `make test`.
+#   make mutation MUTANTS=150 MUTATION_SEED=20261216
+MUTANTS ?= 150
+MUTATION_SEED ?= 20261216
+mutation: $(MUTATION_STAMP)
+	NUMBA_NUM_THREADS=1 $(BIN)/python mutation/run.py --sample $(MUTANTS) --seed $(MUTATION_SEED)

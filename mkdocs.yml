@@ -24,6 +24,7 @@ nav:
       - Campaigns: campaigns.md
       - Hardware: hardware.md
       - Benchmarks: benchmarks.md
+      - Testing: testing.md
   - API reference:
       - api/index.md
       - Simulation: api/simulation.md
