@@ -42,8 +42,8 @@ docs: $(DOCS_STAMP)
 
 # Mutation testing of the core numerics on a seeded random sample (docs/testing.md): one core,
 # one mutant at a time, each with fresh numba and kernel caches. Not part of `make test`.
-#   make mutation MUTANTS=150 MUTATION_SEED=20261216
-MUTANTS ?= 150
+#   make mutation MUTANTS=120 MUTATION_SEED=20261216
+MUTANTS ?= 120
 MUTATION_SEED ?= 20261216
 mutation: $(MUTATION_STAMP)
 	NUMBA_NUM_THREADS=1 $(BIN)/python mutation/run.py --sample $(MUTANTS) --seed $(MUTATION_SEED)

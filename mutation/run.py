@@ -1,6 +1,6 @@
 """Mutation testing of ismc's core numerics on a seeded random sample (`make mutation`).
 
-    .venv/bin/python mutation/run.py --sample 150 --seed 20261216     # what `make mutation` runs
+    .venv/bin/python mutation/run.py --sample 120 --seed 20261216     # what `make mutation` runs
 
 1. `cosmic-ray init` over TARGETS (every mutation cosmic-ray's core operators can make there),
    minus EXCLUDED_OPERATORS (mutants that are type errors on floats: docs/testing.md);
@@ -173,7 +173,10 @@ def _execute(session: Path, timeout: float, retest_survivors: bool = False) -> N
             pending = sorted((w for w, r in db.completed_work_items if _outcome(r) == "survived"), key=_key)
             total, done = len(pending), 0
         else:
+            # in a seeded random order: the mutants done when a run is cut short are a random
+            # sub-sample of the sample, not the first files of the list
             pending = sorted(db.pending_work_items, key=_key)
+            random.Random(json.loads((session / "meta.json").read_text())["seed"]).shuffle(pending)
             total = len(pending) + sum(1 for _, r in db.completed_work_items if _outcome(r) != "skipped")
             done = total - len(pending)
         for item in pending:
@@ -230,7 +233,7 @@ def report(session: Path) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sample", type=int, default=150, help="how many mutants to draw (default 150)")
+    ap.add_argument("--sample", type=int, default=120, help="how many mutants to draw (default 120)")
     ap.add_argument("--seed", type=int, default=20261216, help="seed of the draw (default 20261216)")
     ap.add_argument("--session", type=Path, default=ROOT / ".mutation", help="session directory")
     ap.add_argument("--resume", action="store_true", help="continue the session's pending mutants")

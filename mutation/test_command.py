@@ -30,12 +30,14 @@ ROOT = Path(__file__).resolve().parent.parent
 #: the run). Chosen by measuring which files kill mutants of the target modules and what each
 #: costs with cold numba caches (docs/testing.md).
 TESTS = (
-    "tests/test_mutation_gaps.py",
-    "tests/test_references.py",
-    "tests/test_linearization.py",
-    "tests/test_layers.py",
-    "tests/test_speed_path.py",
-    "tests/test_controllers.py",
+    "tests/test_references.py",      # cold: 1.6 s
+    "tests/test_model.py",           # 1.7 s
+    "tests/test_linearization.py",   # 3.4 s
+    "tests/test_mutation_gaps.py",   # 17 s (three kernels)
+    "tests/test_integrator.py",      # 8 s
+    "tests/test_layers.py",          # 43 s
+    "tests/test_speed_path.py",      # 24 s
+    "tests/test_controllers.py",     # 54 s
 )
 
 

@@ -330,12 +330,15 @@ def test_sampled_output_velocity_is_the_chord_of_the_exact_arc():
     v / omega, the output point L ahead with it; the mean output velocity over Ts is the chord
     (y(Ts) - y(0)) / Ts, computed here from the exact arc. Tolerance: round-off of the arc."""
     L, ts = 0.1, 0.05
-    for th, v, w in ((0.3, 0.25, 1.2), (-2.0, 0.1, -3.0), (1.0, 0.3, 0.0), (0.5, 0.2, 1e-9)):
+    for th, v, w in ((0.3, 0.25, 1.2), (-2.0, 0.1, -3.0), (1.0, 0.3, 0.0), (0.5, 0.2, 1e-7)):
         th1 = th + w * ts
         if w == 0.0:
             dp = v * ts * np.array([math.cos(th), math.sin(th)])
         else:
-            dp = (v / w) * np.array([math.sin(th1) - math.sin(th), math.cos(th) - math.cos(th1)])
+            # (v / w) (sin th1 - sin th, cos th - cos th1), written with the sum-to-product
+            # identities so that a tiny omega does not cancel catastrophically
+            mid = 0.5 * (th + th1)
+            dp = (v / w) * 2.0 * math.sin(0.5 * w * ts) * np.array([math.cos(mid), math.sin(mid)])
         chord = (dp + L * np.array([math.cos(th1) - math.cos(th), math.sin(th1) - math.sin(th)])) / ts
         got = sampled_output_velocity(th, v, w, L, ts)
         np.testing.assert_allclose(got, chord, rtol=0, atol=1e-9), (th, v, w)
@@ -350,12 +353,18 @@ def test_sampled_output_velocity_is_the_chord_of_the_exact_arc():
 
 # --------------------------------------------------------------------------- (a) metrics
 
+SIGMAS = (0.002, 0.002, 0.003, 0.004, 0.006)   # x, y [m], theta [rad], v [m/s], omega [rad/s]
+
+
 @pytest.fixture(scope="module")
 def saturating_ismc():
     """The boundary-layer ISMC on the ideal plant from the paper's start (0.9 m off the eight)
-    with a 0.15 N m torque limit: saturated at first, tracking later, 8 s."""
-    cfg = paper_experiment("ismc", "ideal", t_end=8.0)
-    cfg = cfg.replace(controller=dataclasses.replace(cfg.controller, torque_limit=0.15), transient_s=3.0)
+    with a 0.15 N m torque limit (saturated at first, tracking later) and noise of a different
+    sigma on each measured channel, 80 s. One run serves (a) and (c): one kernel to compile."""
+    sensors = Sensors(position_noise=SIGMAS[0], heading_noise=SIGMAS[2], speed_noise=SIGMAS[3],
+                      yaw_rate_noise=SIGMAS[4])
+    cfg = paper_experiment("ismc", "ideal", plant=Plant(sensors=sensors), seed=2024, transient_s=3.0)
+    cfg = cfg.replace(controller=dataclasses.replace(cfg.controller, torque_limit=0.15))
     return cfg, simulate(cfg)
 
 
@@ -364,7 +373,7 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
     the definitions of the metrics module's docstring: rows k = 0..N for the errors and s,
     k = 0..N-1 for what is applied over [t_k, t_k+1) (torques, energy, saturation).
     Tolerance 1e-9 relative: numpy's pairwise sums against the kernel's running sums over
-    ~160 terms differ by ~1e-14."""
+    1601 terms differ by ~1e-13."""
     cfg, r = saturating_ismc
     assert r.status == "ok"
     n = r.samples_done
@@ -394,7 +403,7 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
         "saturated_fraction": sat[:n].mean(),
         "max_abs_s": np.abs(s).max(), "rms_s": np.sqrt(np.mean(s ** 2)),
     }
-    assert 0.05 < expected["saturated_fraction"] < 0.95     # both kinds of sample occur
+    assert 0.005 < expected["saturated_fraction"] < 0.5     # both kinds of sample occur
     assert expected["peak_torque_nm"] == pytest.approx(limit, rel=1e-12)
     assert expected["max_abs_s"] > 0.01 and expected["energy_j"] > 0.01
     assert abs(tau[0]).max() > 0.1 and np.abs(np.diff(tau, axis=0)).max() > 0.0
@@ -416,22 +425,13 @@ def test_metrics_of_a_pid_have_no_sliding_variable_and_an_empty_window_is_nan():
 
 # --------------------------------------------------------------------------- (c) sensor noise
 
-SIGMAS = (0.002, 0.002, 0.003, 0.004, 0.006)   # x, y [m], theta [rad], v [m/s], omega [rad/s]
-
-
 @pytest.fixture(scope="module")
-def noisy_run():
-    ref = FigureEight()
-    pose, vel = start_on_reference(ref, 0.1)
-    sensors = Sensors(position_noise=SIGMAS[0], heading_noise=SIGMAS[2], speed_noise=SIGMAS[3],
-                      yaw_rate_noise=SIGMAS[4])
-    cfg = SimulationConfig(plant=Plant(sensors=sensors), controller=Controller(law=PID(), lookahead=0.1),
-                           reference=ref, t_end=80.0, initial_pose=pose, initial_velocity=vel, seed=2024)
-    return cfg, simulate(cfg)
+def noisy_run(saturating_ismc):
+    return saturating_ismc
 
 
 def test_each_measurement_channel_has_its_configured_noise_level(noisy_run):
-    """Exact-state sensors plus noise: measurement - true state is the noise. Over N = 1601
+    """Exact-state sensors plus noise (the ISMC run of (a)): measurement - true state is the noise. Over N = 1601
     samples the sample std's relative standard error is 1 / sqrt(2 N) = 1.8 %: within 5 of
     them (8.8 %), where the channels' sigmas differ by 33 % or more (except x and y, which share
     the position sigma); means within 5 sigma / sqrt(N); x and y independent."""
@@ -462,16 +462,15 @@ def test_noise_is_the_seeded_stream_in_channel_order(noisy_run):
 
 def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     """max_error: the paper's start is 0.9 m off the eight in x and 0 in y: stopped after the
-    first sample. max_speed: on a straight line along x from rest the PID accelerates straight
-    ahead (omega stays 0) past 0.05 m/s; the run stops there, and the record from there on is NaN."""
+    first sample. max_speed: on the eight from rest the PID accelerates towards its 0.35 m/s,
+    past 0.3 m/s; the run stops there, and the record from there on is NaN."""
     r = simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.5))
     assert (r.status, r.samples_done) == ("diverged", 1)
     assert simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.95)).status == "ok"
-    cfg = SimulationConfig(controller=Controller(law=PID(), lookahead=0.1), reference=Line(velocity_x=0.3, velocity_y=0.0),
-                           t_end=5.0, initial_pose=(-0.1, 0.0, 0.0), max_speed=0.05)
-    r = simulate(cfg)
+    pose, _ = start_on_reference(FigureEight(), 0.1)
+    r = simulate(paper_experiment("pid", "ideal", t_end=10.0).replace(initial_pose=pose, max_speed=0.3))
     assert r.status == "runaway"
     k = r.samples_done   # rows 0..k-1 recorded; the state at t_k is the one that ran away
-    assert k > 1 and np.all(np.abs(r.velocity[:k, 0]) <= 0.05) and r.velocity[k - 1, 0] > 0.025
-    assert np.all(r.velocity[:k, 1] == 0.0)
+    assert k > 1 and np.all(np.abs(r.velocity[:k, 0]) <= 0.3) and r.velocity[k - 1, 0] > 0.15
+    assert np.all(np.abs(0.15 * r.velocity[:k, 1]) < 0.3)    # the linear speed, not the rim's
     assert np.all(np.isnan(r.record[k:]))
