@@ -179,9 +179,13 @@ def _execute(session: Path, timeout: float, retest_survivors: bool = False) -> N
             random.Random(json.loads((session / "meta.json").read_text())["seed"]).shuffle(pending)
             total = len(pending) + sum(1 for _, r in db.completed_work_items if _outcome(r) != "skipped")
             done = total - len(pending)
+        sys.path.insert(0, str(ROOT / "mutation"))
+        from test_command import tests_for
+
         for item in pending:
             start = time.monotonic()
-            result = mutate_and_test(item.mutations, cmd, timeout)
+            tests = " ".join(tests_for(item.mutations[0].module_path))
+            result = mutate_and_test(item.mutations, f"{cmd} {tests}", timeout)
             took = time.monotonic() - start
             db.set_result(item.job_id, result)
             times[item.job_id] = took
@@ -254,7 +258,13 @@ def main(argv=None) -> int:
     started = time.monotonic()
     if not (args.resume or args.retest_survivors):
         _init(session, _config(session, 0.0), args.sample, args.seed)
-    took = _baseline(session / "tmp")
+    meta_path = session / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    if "baseline_s" in meta and (args.resume or args.retest_survivors):
+        took = meta["baseline_s"]    # measured when the session began
+    else:
+        took = _baseline(session / "tmp")
+        meta_path.write_text(json.dumps({**meta, "baseline_s": took}, indent=1))
     timeout = max(MIN_TIMEOUT_S, TIMEOUT_FACTOR * took)
     print(f"mutation: timeout {timeout:.0f} s per mutant", flush=True)
     try:

@@ -41,6 +41,36 @@ TESTS = (
 )
 
 
+#: Which of TESTS can see a mutant of each target (the rest cannot run its code, or only
+#: through what the listed files already check): run.py passes these to the command per mutant,
+#: so a killed mutant costs its first failing file and a survivor only its module's files.
+#: Cheaper than the whole set for every mutant (163 s cold on the shared machine) and
+#: conservative: a file left out can only miss a kill, so the score is a lower bound.
+SELECTION = {
+    "simulation/metrics.py": ("tests/test_mutation_gaps.py",),
+    "references/trajectories.py": ("tests/test_references.py", "tests/test_mutation_gaps.py"),
+    "control/linearization.py": ("tests/test_linearization.py", "tests/test_model.py",
+                                 "tests/test_mutation_gaps.py", "tests/test_controllers.py"),
+    "control/command.py": ("tests/test_mutation_gaps.py", "tests/test_layers.py", "tests/test_speed_path.py"),
+    "control/laws/pid.py": ("tests/test_mutation_gaps.py", "tests/test_controllers.py"),
+    "control/laws/ismc.py": ("tests/test_mutation_gaps.py", "tests/test_controllers.py"),
+    "models/layers/": ("tests/test_mutation_gaps.py", "tests/test_layers.py", "tests/test_speed_path.py"),
+    "simulation/kernel/integrator.py": ("tests/test_integrator.py", "tests/test_mutation_gaps.py",
+                                        "tests/test_layers.py"),
+    "simulation/kernel/": ("tests/test_mutation_gaps.py", "tests/test_integrator.py", "tests/test_layers.py",
+                           "tests/test_speed_path.py", "tests/test_controllers.py"),
+}
+
+
+def tests_for(module_path: str) -> tuple[str, ...]:
+    """The test files for a mutant of module_path (a path under src/ismc/), in TESTS order."""
+    rel = str(module_path).replace("\\", "/").split("src/ismc/", 1)[-1]
+    for prefix, files in SELECTION.items():
+        if rel == prefix or (prefix.endswith("/") and rel.startswith(prefix)):
+            return tuple(t for t in TESTS if t in files)
+    return TESTS
+
+
 def main(argv: list[str]) -> int:
     tests = argv or list(TESTS)
     parent = os.environ.get("ISMC_MUTATION_TMP") or None
