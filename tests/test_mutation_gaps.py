@@ -12,7 +12,8 @@ configured sigma, and the kernel's draws against numpy's legacy generator;
 centre and amplitudes, the line's start and velocity);
 (e) the layers' compile-time switches, bounds and documented defaults, the disturbance's draws,
 the sampled output velocity against the exact arc;
-(f) the stop of a run at the sample whose error or speed crosses its limit.
+(f) the stop of a run at the sample whose error or speed crosses its limit;
+(g) the safe stop on an implausible measurement, the default disturbance.
 
 These run first in `make mutation` (mutation/test_command.py), the pure-Python calls of the
 `jitable` laws (no compilation) before the few closed-loop runs.
@@ -42,9 +43,10 @@ from ismc.models.robot import RobotParams
 from ismc.references.trajectories import CIRCLE, Circle, FigureEight, Line, evaluate_reference
 from ismc.simulation import layout as LAYOUT
 from ismc.simulation.config import SimulationConfig, start_on_reference
-from ismc.simulation.metrics import METRIC_NAMES, compute_metrics
+from ismc.simulation.metrics import METRIC_NAMES, N_ACC, acc_finalize, acc_update, compute_metrics
 from ismc.simulation.packing import controller_record, kernel_seed
 from ismc.simulation.simulate import simulate
+from ismc.simulation.step import StepController
 
 TS = 0.05
 
@@ -124,6 +126,9 @@ def test_torque_command_is_eq4_scaled_to_the_torque_limit():
     assert scale == pytest.approx(s, rel=1e-12)
     assert (tr, tl) == pytest.approx((0.05, 0.0243 * s), rel=1e-12)   # direction kept
     assert (u1, u2) == pytest.approx((0.5 * s, 2.0 * s), rel=1e-12)   # what was realized
+    # the left wheel the larger: u2 = -2 swaps the torques, the same factor scales them
+    tr, tl, _, _, scale = torque_command(tight, 0.5, -2.0)
+    assert (tr, tl, scale) == pytest.approx((0.0243 * s, 0.05, s), rel=1e-12)
     # the traction limit mu share m g R of the nominal model, when it is the smaller one
     grip = Controller(law=PID(), torque_limit=0.3, traction_mu=0.05, driven_share=0.25)
     assert grip.wheel_torque_limit == pytest.approx(0.05 * 0.25 * 3.6 * 9.81 * 0.045, rel=1e-12)
@@ -150,6 +155,10 @@ def test_speed_command_by_hand_within_and_beyond_the_limit():
     assert (ur, wr) == pytest.approx(((0.47 * s - 0.15) / 0.08, (0.51 * s - 0.75) / 0.08), rel=1e-12)
     # the next integrated set-point advances by Ts times the realized acceleration
     assert (v, w) == pytest.approx((0.15 + TS * ur, 0.75 + TS * wr), rel=1e-12)
+    # u = (4, -15): w_cmd = 0.75 - 1.2 = -0.45, rims 0.4025 and 0.5375: the left wheel sets s
+    r, l, _, _, _, _, scale = speed_command(_speed_cp(0.4), 0.2, 0.5, 0.1, 1.0, 4.0, -15.0)
+    s = 0.4 / 0.5375
+    assert (r, l, scale) == pytest.approx((0.4025 * s, 0.4, s), rel=1e-12)
 
 
 def test_velocity_command_by_hand_within_and_beyond_the_limit():
@@ -415,6 +424,28 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
         assert stored[name] == pytest.approx(expected[name], rel=1e-9), name
 
 
+def test_metric_accumulator_by_hand():
+    """Three samples folded by hand (Ts = 0.1 s, window from t = 0.1 s): |e| = 5, 0, 1; torques
+    (1, -2), (0.5, 1), (0, 0) with wheel speeds (2, 1), (0, 4), (1, 1), the last sample not
+    applied; s = (0.1, -0.7), (0.2, 0.3), (-0.4, 0.0); saturated on the first sample only."""
+    acc = np.zeros(N_ACC)
+    rows = [(0.0, 3.0, 4.0, 1.0, -2.0, 2.0, 1.0, 1.0, 0.1, -0.7, True),
+            (0.1, 0.0, 0.0, 0.5, 1.0, 0.0, 4.0, 0.0, 0.2, 0.3, True),
+            (0.2, 0.6, -0.8, 0.0, 0.0, 1.0, 1.0, 0.0, -0.4, 0.0, False)]
+    for t, e1, e2, tr, tl, pr, pl, sat, s1, s2, applied in rows:
+        acc_update(acc, t, 0.1, 0.1, e1, e2, tr, tl, pr, pl, sat, s1, s2, applied)
+    out = np.zeros(len(METRIC_NAMES))
+    acc_finalize(acc, out)
+    got = dict(zip(METRIC_NAMES, out))
+    expected = {"max_error_m": 5.0, "rms_error_m": math.sqrt(26.0 / 3), "max_error_after_transient_m": 1.0,
+                "rms_error_after_transient_m": math.sqrt(0.5), "iae": 0.6,
+                "torque_total_variation": 0.5 + 3.0, "energy_j": 0.1 * (2.0 + 2.0 + 0.0 + 4.0),
+                "peak_torque_nm": 2.0, "saturated_fraction": 0.5, "max_abs_s": 0.7,
+                "rms_s": math.sqrt((0.01 + 0.49 + 0.04 + 0.09 + 0.16) / 6)}
+    for name in METRIC_NAMES:
+        assert got[name] == pytest.approx(expected[name], rel=1e-12), name
+
+
 def test_metrics_of_a_pid_have_no_sliding_variable_and_an_empty_window_is_nan():
     r = simulate(paper_experiment("pid", "ideal", t_end=1.0))
     m = compute_metrics(r, transient_s=5.0)          # the window starts after the run
@@ -474,3 +505,34 @@ def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     assert k > 1 and np.all(np.abs(r.velocity[:k, 0]) <= 0.3) and r.velocity[k - 1, 0] > 0.15
     assert np.all(np.abs(0.15 * r.velocity[:k, 1]) < 0.3)    # the linear speed, not the rim's
     assert np.all(np.isnan(r.record[k:]))
+
+
+# --------------------------------------------------------------------------- (g) safe stops, defaults
+
+def test_an_implausible_measurement_stops_the_run_as_a_safe_stop():
+    """A speed noise of 1e5 m/s makes the first measured speed implausible (beyond the 1000 m/s
+    of MAX_PLAUSIBLE_SPEED unless |N(0, 1)| < 0.01; the seed fixes the draw): the controller
+    commands zero torque and the simulator stops the run after that sample, "safe-stop"."""
+    cfg = paper_experiment("ismc", "ideal", t_end=2.0, seed=2024,
+                           plant=Plant(sensors=Sensors(position_noise=1e-3, speed_noise=1e5)))
+    r = simulate(cfg)
+    assert abs(r.measurement[0, 3]) > 1000.0
+    assert (r.status, r.samples_done) == ("safe-stop", 1)
+    assert np.all(r.command[0] == 0.0)
+
+
+def test_a_safe_stop_of_a_speed_robot_sends_and_keeps_zero_set_points():
+    """On a speed robot the safe stop's set-points are zero, and the integration of the next
+    sample starts from them (the step API goes on after a safe stop; the simulator stops)."""
+    step = StepController(Controller(law=PID(), command="speed"), FigureEight(), ts=TS)
+    state = step.init(0.0, (0.0, 0.0, 0.0, 0.2, 0.1))
+    assert state.speed_command == (0.2, 0.1)
+    cmd, new, info = step.update(0.0, (0.0, 0.0, 0.0, 2e3, 0.0), state)
+    assert info["safe_stop"] and np.all(cmd == 0.0)
+    assert tuple(new.speed_command) == (0.0, 0.0)
+
+
+def test_a_default_disturbance_is_none_and_a_sine_starts_at_phase_zero():
+    d = Disturbance()
+    assert (d.kind, d.amplitude_right, d.amplitude_left, d.start_time) == ("none", 0.0, 0.0, 0.0)
+    assert (d.frequency, d.phase, d.bandwidth, d.components) == (0.1, 0.0, 0.5, 8)
