@@ -159,7 +159,7 @@ def _outcome(result) -> str:
     return "timeout" if result.output == "timeout" else "killed"
 
 
-def _execute(session: Path, timeout: float, retest_survivors: bool = False) -> None:
+def _execute(session: Path, timeout: float, retest_survivors: bool = False, where: str = "") -> None:
     """Run the pending mutants (or, with retest_survivors, the survivors again), in a fixed order."""
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import WorkDB, use_db
@@ -170,7 +170,8 @@ def _execute(session: Path, timeout: float, retest_survivors: bool = False) -> N
     cmd = f"{sys.executable} {ROOT / 'mutation' / 'test_command.py'}"
     with use_db(session / "session.sqlite", WorkDB.Mode.open) as db:
         if retest_survivors:
-            pending = sorted((w for w, r in db.completed_work_items if _outcome(r) == "survived"), key=_key)
+            pending = sorted((w for w, r in db.completed_work_items
+                              if _outcome(r) == "survived" and where in _where(w)), key=_key)
             total, done = len(pending), 0
         else:
             # in a seeded random order: the mutants done when a run is cut short are a random
@@ -243,6 +244,7 @@ def main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true", help="continue the session's pending mutants")
     ap.add_argument("--retest-survivors", action="store_true",
                     help="run the session's surviving mutants again (after tests were added)")
+    ap.add_argument("--where", default="", help="with --retest-survivors: only those at FILE:LINE containing this")
     ap.add_argument("--report", action="store_true", help="only print the session's report")
     args = ap.parse_args(argv)
     try:
@@ -268,7 +270,7 @@ def main(argv=None) -> int:
     timeout = max(MIN_TIMEOUT_S, TIMEOUT_FACTOR * took)
     print(f"mutation: timeout {timeout:.0f} s per mutant", flush=True)
     try:
-        _execute(session, timeout, args.retest_survivors)
+        _execute(session, timeout, args.retest_survivors, args.where)
     finally:
         changed = [p for p, text in _sources().items() if text != before[p]]
         for p in changed:

@@ -38,6 +38,7 @@ TESTS = (
     "tests/test_layers.py",          # 43 s
     "tests/test_speed_path.py",      # 24 s
     "tests/test_controllers.py",     # 54 s
+    "tests/test_traction.py",        # 8 s (the traction branches of the kernel templates)
 )
 
 
@@ -58,7 +59,7 @@ SELECTION = {
     "simulation/kernel/integrator.py": ("tests/test_integrator.py", "tests/test_mutation_gaps.py",
                                         "tests/test_layers.py"),
     "simulation/kernel/": ("tests/test_mutation_gaps.py", "tests/test_integrator.py", "tests/test_layers.py",
-                           "tests/test_speed_path.py", "tests/test_controllers.py"),
+                           "tests/test_speed_path.py", "tests/test_controllers.py", "tests/test_traction.py"),
 }
 
 
