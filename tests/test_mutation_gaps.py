@@ -249,6 +249,7 @@ def test_each_layer_switch_turns_on_with_any_of_its_fields():
     """The compile-time switches decide which code is in a kernel: off by default, on as soon as
     one field asks for the layer (a switch that is always on would only cost time; one that
     stays off would drop the layer)."""
+    from ismc.models.layers.actuator import NEGLIGIBLE_LAG
     assert not Friction().enabled
     for f in ("coulomb_right", "coulomb_left", "viscous_right", "viscous_left"):
         assert Friction(**{f: 1e-6}).enabled, f
@@ -257,7 +258,9 @@ def test_each_layer_switch_turns_on_with_any_of_its_fields():
         assert Sensors(**{f: 1e-6}).noisy, f
     assert Sensors(encoder_ppr=1).encoders
     assert not Actuator().has_lag and not Actuator().has_envelope
-    assert Actuator(lag=1e-6).has_lag and Actuator(stall_torque=0.6, no_load_speed=12.0).has_envelope
+    # the lag switches on at NEGLIGIBLE_LAG (below it the lag is simulated as none)
+    assert Actuator(lag=NEGLIGIBLE_LAG).has_lag and not Actuator(lag=0.999 * NEGLIGIBLE_LAG).has_lag
+    assert Actuator(stall_torque=0.6, no_load_speed=12.0).has_envelope
     assert SpeedInterface().mode == SPEED_OFF and not SpeedInterface().ticks_on_board
     for loop, mode, ticks in (("pi", SPEED_PI, True), ("pid", SPEED_PID, True), ("lag", SPEED_LAG, False)):
         si = SpeedInterface(enabled=True, loop=loop)
@@ -536,3 +539,20 @@ def test_a_default_disturbance_is_none_and_a_sine_starts_at_phase_zero():
     d = Disturbance()
     assert (d.kind, d.amplitude_right, d.amplitude_left, d.start_time) == ("none", 0.0, 0.0, 0.0)
     assert (d.frequency, d.phase, d.bandwidth, d.components) == (0.1, 0.0, 0.5, 8)
+
+
+def test_the_metrics_of_a_stopped_run_from_its_record_equal_the_kernels():
+    """A run that stops (here: diverged at its first sample, max_error below the start's 0.9 m)
+    never writes record row samples_done; folding the record must skip it, as the kernel does,
+    instead of turning rms_error_m and iae into NaN."""
+    import numpy as np
+
+    from ismc.experiments.scenarios import paper_experiment
+    from ismc.simulation.metrics import METRIC_NAMES, compute_metrics
+    from ismc.simulation.simulate import simulate
+
+    r = simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.5))
+    assert r.status == "diverged" and np.isnan(r.record[r.samples_done]).all()
+    m = compute_metrics(r, transient_s=r.config.transient_s)
+    np.testing.assert_array_equal([m[n] for n in METRIC_NAMES], [r.kernel_metrics[n] for n in METRIC_NAMES])
+    assert m["rms_error_m"] == 0.9 and m["iae"] == 0.9 * 0.05  # row 0 alone: |e(0)| = 0.9 m over one Ts

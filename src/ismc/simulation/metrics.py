@@ -88,6 +88,8 @@ def _fold(rec, n_done, ts, window_start, r_r, r_l, axle, out, cols):
     acc = np.zeros(N_ACC)
     for k in range(n_done + 1):
         row = rec[k]
+        if np.isnan(row[c_t]):
+            break  # a run stopped (diverged, runaway, non-finite) never writes row n_done
         pd_r, pd_l = wheel_speeds(row[c_v], row[c_w], r_r, r_l, axle)
         acc_update(acc, row[c_t], ts, window_start, row[c_e], row[c_e + 1], row[c_tr], row[c_tl],
                    pd_r, pd_l, row[c_sat], row[c_s], row[c_s + 1], k < n_done)
