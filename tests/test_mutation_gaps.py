@@ -258,8 +258,8 @@ def test_each_layer_switch_turns_on_with_any_of_its_fields():
         assert Sensors(**{f: 1e-6}).noisy, f
     assert Sensors(encoder_ppr=1).encoders
     assert not Actuator().has_lag and not Actuator().has_envelope
-    # the lag switches on at NEGLIGIBLE_LAG (below it the lag is simulated as none)
-    assert Actuator(lag=NEGLIGIBLE_LAG).has_lag and not Actuator(lag=0.999 * NEGLIGIBLE_LAG).has_lag
+    # any positive lag switches it on (one under NEGLIGIBLE_LAG is simulated at that floor)
+    assert Actuator(lag=1e-6).has_lag and Actuator(lag=1e-6).simulated_lag == NEGLIGIBLE_LAG
     assert Actuator(stall_torque=0.6, no_load_speed=12.0).has_envelope
     assert SpeedInterface().mode == SPEED_OFF and not SpeedInterface().ticks_on_board
     for loop, mode, ticks in (("pi", SPEED_PI, True), ("pid", SPEED_PID, True), ("lag", SPEED_LAG, False)):

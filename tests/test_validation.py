@@ -245,8 +245,8 @@ def test_a_new_law_adopts_the_validation_with_one_decorator():
 
 def test_substeps_are_bounded_and_a_negligible_lag_is_no_lag():
     """A config asking for more than MAX_SUBSTEPS RK4 substeps per sample is refused up front;
-    a lag under NEGLIGIBLE_LAG is simulated as none (bit for bit), so a campaign can draw the
-    lag from 0 (the judging campaign of issue 8: lag 0-50 ms); from it up the lag sets h <= lag/2."""
+    a lag in (0, NEGLIGIBLE_LAG) is simulated as NEGLIGIBLE_LAG (bit for bit), so a campaign can
+    draw the lag from 0 (the judging campaign of issue 8: lag 0-50 ms); h <= lag / 2 above it."""
     import numpy as np
 
     from ismc.experiments.parameters import draw_configs, vary
@@ -257,10 +257,10 @@ def test_substeps_are_bounded_and_a_negligible_lag_is_no_lag():
     with pytest.raises(ParameterError, match=rf"at most {MAX_SUBSTEPS} are allowed"):
         _ = SimulationConfig(max_step=1e-9).timing
     base = paper_experiment("pid", "koala-lab", t_end=2.0)
-    none = vary(base, {"lag": 0.0})
-    tiny = vary(base, {"lag": 0.5 * NEGLIGIBLE_LAG})
-    assert tiny.timing == none.timing and not tiny.plant.actuator.has_lag
-    np.testing.assert_array_equal(simulate(tiny).record, simulate(none).record)
-    resolved = vary(base, {"lag": NEGLIGIBLE_LAG})
-    assert resolved.plant.actuator.has_lag and resolved.timing[0] == 1000  # 0.05 s / (0.1 ms / 2)
+    floor = vary(base, {"lag": NEGLIGIBLE_LAG})
+    tiny = vary(base, {"lag": 1e-9})
+    assert floor.timing[0] == tiny.timing[0] == 1000  # 0.05 s / (0.1 ms / 2)
+    assert tiny.plant.actuator.has_lag and tiny.plant.actuator.simulated_lag == NEGLIGIBLE_LAG
+    np.testing.assert_array_equal(simulate(tiny).record, simulate(floor).record)
+    assert not vary(base, {"lag": 0.0}).plant.actuator.has_lag
     draw_configs(base, {"lag": (0.0, 0.05)}, 2, seed=11)  # the whole range is accepted

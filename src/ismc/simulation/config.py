@@ -80,7 +80,7 @@ class SimulationConfig:
             return substep_plan(self.ts, h, inner, why=why)
         except ParameterError as exc:  # point at the field that set the bound
             where = ("max_step",) if h == self.max_step else (
-                ("plant", "actuator", "lag") if h == 0.5 * self.plant.actuator.lag
+                ("plant", "actuator", "lag") if h == 0.5 * self.plant.actuator.simulated_lag
                 else ("plant", "speed_interface", "lag_time"))
             raise ParameterError(str(exc), path=where if exc.path == ("max_step",) else exc.path,
                                  detail=exc.detail) from None

@@ -132,6 +132,7 @@ def _plant_scalars(plant, nominal) -> dict[str, float]:
     d: dict[str, float] = {}
     for name, _ in PARTS:
         d.update(_numeric_fields(getattr(plant, name), name + "_"))
+    d["actuator_lag"] = plant.actuator.simulated_lag
     odo = plant.robot if plant.sensors.odometry == "true" else nominal
     d["odo_rr"] = odo.wheel_radius_right
     d["odo_rl"] = odo.wheel_radius_left

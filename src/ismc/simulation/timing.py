@@ -3,7 +3,7 @@
 Both counts are bounded, so a config that would take hours is refused before any work, with
 the reason: at most `MAX_SUBSTEPS` RK4 substeps per sample (h >= Ts / 10 000: 5 us at Ts =
 50 ms, far below any time constant of a wheeled robot's drive; an actuator lag under 0.1 ms is
-simulated as none, `ismc.models.layers.actuator.NEGLIGIBLE_LAG`) and the caller's bound on the number of samples.
+simulated as 0.1 ms, `ismc.models.layers.actuator.NEGLIGIBLE_LAG`) and the caller's bound on the number of samples.
 """
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def plant_max_step(plant, max_step: float) -> float:
     traction layer's slip mode (h <= its time constant: |h lambda| <= 1)."""
     h = max_step
     if plant.actuator.has_lag:
-        h = min(h, 0.5 * plant.actuator.lag)
+        h = min(h, 0.5 * plant.actuator.simulated_lag)
     if plant.speed_interface.enabled and plant.speed_interface.loop == "lag":
         h = min(h, 0.5 * plant.speed_interface.lag_time)
     if plant.has_traction:

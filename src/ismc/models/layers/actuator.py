@@ -7,12 +7,13 @@ import numpy as np
 from ismc._jit import jitable
 from ismc.schema import NonNegative, PositiveOrInf, params
 
-#: A lag below this [s] is simulated as no lag (tau = u). Resolving it would take RK4 substeps
-#: of h <= lag / 2 (1000 per 50-ms sample at 0.1 ms, 10 000 at 10 us), and its effect is below
-#: the integrator's own: on koala-lab, lags of 10-100 us move the max error by 50-80 um and the
-#: error after the transient by at most 41 um against no lag, as much as RK4 itself moves when
-#: its step goes from 10 ms to 5 us (measured for pid, ismc and discrete-ismc-fast; docs/koala-lab.md).
-#: So a campaign may draw the lag from 0 up.
+#: A lag in (0, NEGLIGIBLE_LAG) [s] is simulated as NEGLIGIBLE_LAG (0.1 ms). Resolving a lag
+#: takes RK4 substeps h <= lag / 2 (1000 per 50-ms sample at 0.1 ms, 10 000 at 10 us, 1e8 at
+#: 1 ns), and below 0.1 ms the lag's effect is under the integrator's own: on koala-lab, lags of
+#: 10-100 us move the max error by 50-80 um and the error after the transient by at most 41 um
+#: against no lag, as much as RK4 itself moves when its step goes from 10 ms to 5 us (measured
+#: for pid, ismc and discrete-ismc-fast; docs/koala-lab.md). So a campaign may draw the lag
+#: from 0 up, and such draws share the lag kernel (no extra compile) at a bounded cost.
 NEGLIGIBLE_LAG = 1e-4
 
 
@@ -23,8 +24,8 @@ class Actuator:
     tau' = (tau_cmd_sat - tau) / lag with tau_cmd_sat = clip(tau_cmd, +-torque_limit); the
     delivered torque is then held inside the DC-motor torque-speed envelope
     tau in [-T0 (1 + phi'/w0), T0 (1 - phi'/w0)] (stall torque T0 [N m], no-load speed w0
-    [rad/s]). lag = 0 means no lag, and so does a lag below `NEGLIGIBLE_LAG` (0.1 ms); inf
-    limits mean no limit."""
+    [rad/s]). lag = 0 means no lag; a lag in (0, `NEGLIGIBLE_LAG`) is simulated as 0.1 ms
+    (`simulated_lag`); inf limits mean no limit."""
 
     lag: NonNegative = 0.0                   # [s]
     torque_limit: PositiveOrInf = math.inf   # per wheel [N m]
@@ -33,7 +34,12 @@ class Actuator:
 
     @property
     def has_lag(self) -> bool:
-        return self.lag >= NEGLIGIBLE_LAG
+        return self.lag > 0.0
+
+    @property
+    def simulated_lag(self) -> float:
+        """The time constant the simulator integrates [s]: lag, raised to NEGLIGIBLE_LAG if smaller."""
+        return max(self.lag, NEGLIGIBLE_LAG) if self.lag > 0.0 else 0.0
 
     @property
     def has_envelope(self) -> bool:
