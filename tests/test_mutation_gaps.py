@@ -556,3 +556,14 @@ def test_the_metrics_of_a_stopped_run_from_its_record_equal_the_kernels():
     m = compute_metrics(r, transient_s=r.config.transient_s)
     np.testing.assert_array_equal([m[n] for n in METRIC_NAMES], [r.kernel_metrics[n] for n in METRIC_NAMES])
     assert m["rms_error_m"] == 0.9 and m["iae"] == 0.9 * 0.05  # row 0 alone: |e(0)| = 0.9 m over one Ts
+
+
+def test_the_routh_hurwitz_check_of_the_pid_is_kd_kp_above_ki():
+    """s^3 + kd s^2 + kp s + ki is Hurwitz iff kd kp > ki (all gains > 0): kd = kp = 2 takes
+    ki = 3 (4 > 3) and refuses ki = 4, the boundary (a marginally stable pair of poles at +-j sqrt(2))."""
+    from ismc.control.laws import PID
+    from ismc.errors import ParameterError
+
+    assert PID(kp=2.0, ki=3.0, kd=2.0).ki == 3.0
+    with pytest.raises(ParameterError, match=r"PID\.ki must be < kd kp = 4"):
+        PID(kp=2.0, ki=4.0, kd=2.0)
