@@ -108,11 +108,14 @@ def kernel_key(config) -> KernelKey:
 def _numeric_fields(obj, prefix: str = "") -> dict[str, float]:
     """The numeric fields of a dataclass as {prefix + name: float}; nested dataclasses are
     flattened (without prefix); str fields are encoded by the class's CODES table when it has
-    one for them, else skipped (they are compile-time choices, see `kernel_key`)."""
+    one for them, else skipped (they are compile-time choices, see `kernel_key`); a field named
+    in the class's SIMULATED table is packed as the property it names (the value the simulator
+    integrates, e.g. the actuator lag raised to its floor)."""
     out: dict[str, float] = {}
     codes = getattr(type(obj), "CODES", {})
+    simulated = getattr(type(obj), "SIMULATED", {})
     for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
+        v = getattr(obj, simulated.get(f.name, f.name))
         if dataclasses.is_dataclass(v):
             out.update(_numeric_fields(v, prefix))
         elif isinstance(v, str):
@@ -132,7 +135,6 @@ def _plant_scalars(plant, nominal) -> dict[str, float]:
     d: dict[str, float] = {}
     for name, _ in PARTS:
         d.update(_numeric_fields(getattr(plant, name), name + "_"))
-    d["actuator_lag"] = plant.actuator.simulated_lag
     odo = plant.robot if plant.sensors.odometry == "true" else nominal
     d["odo_rr"] = odo.wheel_radius_right
     d["odo_rl"] = odo.wheel_radius_left

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+from typing import ClassVar
+
 import numpy as np
 
 from ismc._jit import jitable
@@ -26,6 +28,8 @@ class Actuator:
     tau in [-T0 (1 + phi'/w0), T0 (1 - phi'/w0)] (stall torque T0 [N m], no-load speed w0
     [rad/s]). lag = 0 means no lag; a lag in (0, `NEGLIGIBLE_LAG`) is simulated as 0.1 ms
     (`simulated_lag`); inf limits mean no limit."""
+
+    SIMULATED: ClassVar[dict] = {"lag": "simulated_lag"}   # what the kernel is given (packing)
 
     lag: NonNegative = 0.0                   # [s]
     torque_limit: PositiveOrInf = math.inf   # per wheel [N m]
