@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from ismc.control import registry
+from ismc.simulation.kernel.specialize import cold_cache_env
 from ismc.experiments.compare import CompareSpec, run_comparison, table_rows, write_outputs
 
 DOC = Path(__file__).parent / "controllers.md"
@@ -132,8 +133,7 @@ def cold_wall_s(out: str) -> float:
     """Wall time of `ismc compare` (the defaults) in a fresh process with empty numba and kernel
     cache directories, as on a fresh clone: every kernel compiled on the way [s]."""
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
-               "ISMC_KERNEL_DIR": os.path.join(tmp, "kernels")}
+        env = cold_cache_env(tmp)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "ismc", "compare", "--out", os.path.join(tmp, "out"),
                         "--no-progress"], env=env, check=True, stdout=subprocess.DEVNULL)

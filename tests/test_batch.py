@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +16,7 @@ from ismc.models.layers import Disturbance
 from ismc.experiments.scenarios import paper_experiment
 from ismc.experiments.parameters import PARAMETERS, ParameterSpace, draw_configs, parameter_value, vary
 from ismc.simulation.batch import simulate_batch
+from ismc.simulation.kernel.specialize import cold_cache_env
 from ismc.simulation.metrics import METRIC_NAMES
 from ismc.simulation.simulate import simulate
 
@@ -313,6 +313,6 @@ def test_precompile_fills_the_disk_cache_in_workers(tmp_path):
             assert b.metric("max_error_m")[i] == simulate(c).kernel_metrics["max_error_m"]
         print("ok")
     """)
-    env = {**os.environ, "ISMC_KERNEL_DIR": str(tmp_path / "k"), "NUMBA_CACHE_DIR": str(tmp_path / "n")}
+    env = cold_cache_env(tmp_path)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]

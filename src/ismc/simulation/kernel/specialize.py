@@ -41,6 +41,15 @@ def kernel_dir() -> Path:
     return Path(base) / "ismc" / "kernels"
 
 
+def cold_cache_env(directory, env=None) -> dict:
+    """A copy of `env` (default os.environ) whose child processes start from empty numba and
+    kernel caches under `directory`, as on a fresh clone: both are needed, since numba keys a
+    cached function on its file and a generated kernel file outlives a source change otherwise."""
+    directory = os.fspath(directory)
+    return {**(os.environ if env is None else env), "NUMBA_CACHE_DIR": os.path.join(directory, "numba"),
+            "ISMC_KERNEL_DIR": os.path.join(directory, "kernels")}
+
+
 @lru_cache(maxsize=None)
 def _source_hash() -> str:
     """Hash of every ismc source file a kernel can compile in (all of control, models,
