@@ -101,6 +101,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic",
                      help="the compiled analytic plant, or the MuJoCo Koala (needs ismc[mujoco]; the "
                           "controller's traction model is then the MJCF's) (default: %(default)s)")
+    sim.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
+                     help="keep each wheel within the floor's grip as the controller models it, or "
+                          "the driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
+    sim.add_argument("--traction-control", choices=("on", "off"), default="off",
+                     help="the controller's own slip detection, torque cut and bridged odometry "
+                          "(docs/traction.md) (default: %(default)s)")
     sim.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of samples (default: the reference's length)")
     sim.add_argument("--transient", type=_positive_float, default=None, metavar="S",
@@ -281,12 +287,12 @@ def _simulate(args, ap) -> int:
     try:
         if args.out is not None:
             check_output_dir("--out", args.out)
-        cfg = paper_experiment(args.controller, args.scenario, reference=reference, ts=args.ts,
-                               t_end=args.t_end, seed=args.seed)
+        cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control,
+                               reference=reference, ts=args.ts, t_end=args.t_end, seed=args.seed)
         cfg = cfg.replace(transient_s=window(args.transient, cfg.end_time))
         if args.plant == "mujoco":  # as `ismc reproduce --plant mujoco` runs it
             from ismc.plants.mujoco_koala import prepare, simulate_mujoco
-            cfg = prepare(cfg)
+            cfg = prepare(cfg, args.torque_limit)
             try:
                 result = simulate_mujoco(cfg)  # refuses what the MuJoCo plant does not model, up front
             except ParameterError as exc:

@@ -36,10 +36,17 @@ def limit_scale(a, b, limit):
 
 @jitable
 def torque_command(cp, u1, u2):
-    """-> (tau_r, tau_l [N m], realized u1, u2, scale in (0, 1])."""
+    """-> (tau_r, tau_l [N m], realized u1, u2, scale in (0, 1]), within cp.torque_limit."""
+    return torque_command_within(cp, u1, u2, cp.torque_limit)
+
+
+@jitable
+def torque_command_within(cp, u1, u2, limit):
+    """`torque_command` within `limit` [N m] (the traction control's learned limit, at most
+    cp.torque_limit)."""
     cmd_r, cmd_l = linearizing_torques(u1, u2, cp.mass, cp.inertia, cp.wheel_radius_right,
                                        cp.wheel_radius_left, cp.axle_length)
-    scale = limit_scale(cmd_r, cmd_l, cp.torque_limit)
+    scale = limit_scale(cmd_r, cmd_l, limit)
     return cmd_r * scale, cmd_l * scale, u1 * scale, u2 * scale, scale
 
 

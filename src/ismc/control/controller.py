@@ -11,6 +11,7 @@ from dataclasses import field
 from typing import Annotated, Literal
 
 from ismc.control import registry
+from ismc.control.traction_control import TractionControl
 from ismc.errors import ParameterError
 from ismc.models.layers.traction import GRAVITY
 from ismc.models.robot import RobotParams
@@ -47,7 +48,12 @@ class Controller:
     their grip sliding sideways). With traction_mu > 0 every wheel torque is kept within
     `traction_torque_limit` = mu share m g R (nominal m, R), both wheels scaled alike, on top
     of torque_limit. traction_mu = 0 (default): no traction limit. (A speed controller's
-    set-points are bounded by speed_limit alone: its robot's own speed loop sets the torques.)"""
+    set-points are bounded by speed_limit alone: its robot's own speed loop sets the torques.)
+
+    traction_control: what the controller does when it does not know the floor
+    (`ismc.control.traction_control`): slip detected from the encoders against the nominal
+    model, the torque cut below the level the slip began at, odometry bridged over the slip.
+    On torque robots, with ``TractionControl(mode="on")``; off by default (docs/traction.md)."""
 
     law: Law = field(default_factory=lambda: registry.default_law("pid"))
     nominal: RobotParams = field(default_factory=RobotParams)
@@ -59,6 +65,7 @@ class Controller:
     speed_anchor: Fraction = 0.0                # [-] in [0, 1]
     traction_mu: NonNegative = 0.0              # [-], 0: no traction limit
     driven_share: DrivenShare = 1.0 / 6.0       # [-] of the weight, per driven wheel
+    traction_control: TractionControl = field(default_factory=TractionControl)
 
     def __post_init__(self):
         mod = registry.module_of(self.law)

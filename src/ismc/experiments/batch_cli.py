@@ -56,6 +56,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
                              "Names: " + ", ".join(PARAMETERS) + ", or law.FIELD for any numeric "
                              "field of the law, dotted for a nested one (law.gain, law.pid.kp; a "
                              "wrong one lists the law's fields)")
+    parser.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
+                        help="keep each wheel within the floor's grip as the controller models it, or the "
+                             "driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
+    parser.add_argument("--traction-control", choices=("on", "off"), default="off",
+                        help="the controller's own slip detection, torque cut and bridged odometry "
+                             "(docs/traction.md) (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--t-end", type=float, default=None, metavar="S",
@@ -119,7 +125,7 @@ def _base_config(args):
         changes["reference"] = make_reference(args.reference)
     if args.t_end is not None:
         changes["t_end"] = args.t_end
-    cfg = paper_experiment(args.controller, args.scenario, **changes)
+    cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control, **changes)
     from ismc.simulation.metrics import check_window, default_transient
     if args.transient is None:
         transient = default_transient(cfg.end_time)

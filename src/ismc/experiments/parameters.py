@@ -54,7 +54,7 @@ def _p(name, target, fields, unit, doc):
     return Parameter(name=name, target=target, fields=tuple(fields), unit=unit, doc=doc)
 
 
-_PLANT_PARTS = ("robot", "friction", "actuator", "sensors", "link", "speed_interface", "disturbance")
+_PLANT_PARTS = ("robot", "friction", "actuator", "sensors", "link", "speed_interface", "disturbance", "traction")
 _POSE_INDEX = {"x0": 0, "y0": 1, "theta0": 2}
 #: Most fields of one sub-dataclass whose ranges are checked together (2**MAX_JOINT corners).
 MAX_JOINT = 10
@@ -87,6 +87,10 @@ PARAMETERS: Mapping[str, Parameter] = types.MappingProxyType({p.name: p for p in
        "time from the sampling instant to the new command acting, in [0, Ts)"),
     _p("disturbance_amplitude", "disturbance", ["amplitude_right", "amplitude_left"], "N m",
        "amplitude of the disturbance torque on both wheels (the base sets its kind)"),
+    _p("mu", "traction", ["mu"], "-",
+       "tyre-floor friction coefficient of the traction layer (a plant with traction, e.g. koala-lab-traction)"),
+    _p("load_share", "traction", ["middle_share"], "-",
+       "share of the weight on each middle wheel, in (0, 0.5] (traction layer; 1/6: six equal wheels)"),
     _p("kp", "law", ["kp"], "1/s^2", "PID proportional gain"),
     _p("ki", "law", ["ki"], "1/s^3", "PID integral gain"),
     _p("kd", "law", ["kd"], "1/s", "PID derivative gain"),

@@ -17,6 +17,7 @@ from ismc.control import registry
 from ismc.control.controller import Controller
 from ismc.control.laws.ismc import ISMC
 from ismc.control.laws.pid import PID
+from ismc.control.traction_control import TractionControl
 from ismc.errors import ParameterError, check_choice
 from ismc.models.layers import Actuator, Friction, Link, Sensors, SpeedInterface, Traction
 from ismc.models.plant import Plant
@@ -123,13 +124,17 @@ def paper_law(name: str, ts: float = TS):
     return registry.default_law(name)
 
 
-def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str = "traction") -> Controller:
+def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
+                     traction_control: str = "off") -> Controller:
     """The law `name` (see `paper_law`) on the nominal model, L = 0.1 m, the scenario's driver
     limit; with torque_limit = "traction" (default) also the traction limit of the scenario's
-    floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone."""
+    floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone.
+    traction_control "on" or "off" (default): the controller's own slip detection and traction
+    control (`ismc.control.traction_control`, docs/traction.md)."""
     commands = registry.commands(name)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("torque_limit", torque_limit, TORQUE_LIMITS)
+    check_choice("traction_control", traction_control, ("on", "off"))
     plant = SCENARIOS[scenario]()
     speed = plant.speed_interface.enabled
     if not speed and "torque" not in commands:
@@ -138,7 +143,8 @@ def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str =
     law = paper_law(name)
     mu = TRACTION_MU[scenario] if torque_limit == "traction" else 0.0
     ctrl = Controller(law=law, nominal=NOMINAL, lookahead=LOOKAHEAD, torque_limit=TORQUE_LIMIT[scenario],
-                      command="speed" if speed else "torque", traction_mu=mu, driven_share=MIDDLE_SHARE)
+                      command="speed" if speed else "torque", traction_mu=mu, driven_share=MIDDLE_SHARE,
+                      traction_control=TractionControl(mode=traction_control))
     if speed:
         ctrl = speed_path(ctrl, plant)
     return ctrl
@@ -161,10 +167,11 @@ def speed_path(ctrl: Controller, plant: Plant) -> Controller:
 
 
 def paper_experiment(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
-                     **changes) -> SimulationConfig:
+                     traction_control: str = "off", **changes) -> SimulationConfig:
     """Eq. (30) eight, q(0) = (0, 0, 0), Ts = 0.05 s, 80 s, on `scenario`, controller `name`
-    (torque_limit: see `paper_controller`)."""
+    (torque_limit, traction_control: see `paper_controller`)."""
     check_choice("scenario", scenario, tuple(SCENARIOS))
-    cfg = SimulationConfig(plant=SCENARIOS[scenario](), controller=paper_controller(name, scenario, torque_limit),
+    cfg = SimulationConfig(plant=SCENARIOS[scenario](),
+                           controller=paper_controller(name, scenario, torque_limit, traction_control),
                            reference=FigureEight(), ts=TS, t_end=80.0, initial_pose=(0.0, 0.0, 0.0))
     return cfg.replace(**changes) if changes else cfg

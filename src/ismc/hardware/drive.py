@@ -44,7 +44,7 @@ from ismc.models.robot import RobotParams
 from ismc.references.trajectories import FigureEight, Reference
 from ismc.simulation import layout as L
 from ismc.simulation.config import SimulationConfig
-from ismc.simulation.step import StepController
+from ismc.simulation.step import StepController, record_info
 
 
 class Terminated(BaseException):
@@ -262,9 +262,7 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
             row[L.R_YD:L.R_YD + 2] = yd
             row[L.R_E:L.R_E + 2] = info["e"]
             row[L.R_Y:L.R_Y + 2] = yd + info["e"]
-            row[L.R_S:L.R_S + 2] = info["s"]
-            row[L.R_MEAS:L.R_MEAS + 5] = meas
-            row[L.R_SAT] = 1.0 if info["saturated"] else 0.0
+            record_info(row, info)
             tim["h_s"][k] = t_h - start
             tim["compute_s"][k] = t_c - t_h
             if sink is not None:

@@ -150,6 +150,11 @@ INFO = Layout("info", (
     Block("gain", 1, "m/s^2", "switching gain in use (NaN for laws without one)"),
     Block("safe_stop", 1, "-", "1 when the measurement was physically impossible or the command not "
                                "finite, so the command is a safe stop (zero torques / zero speeds)"),
+    Block("slip", 2, "-", "1 when the traction control flagged the wheel slipping", ("slip_r", "slip_l")),
+    Block("bridged", 1, "-", "1 when the pose the law saw was dead-reckoned over a slip"),
+    Block("traction_limit", 1, "N m", "the traction control's learned torque limit"),
+    Block("seen", 5, "SI", "the measurement the law used: the one given, or its pose bridged over a slip",
+          tuple("seen_" + n for n in ("x", "y", "theta", "v", "omega"))),
 ))
 N_INFO = INFO.width
 I_SAFE_STOP = INFO.index("safe_stop")
@@ -163,10 +168,13 @@ RECORD = Layout("record", (
     Block("yd", 2, "m", "reference y_d", ("yd1", "yd2")),
     Block("e", 2, "m", "true output error y - y_d", ("e1", "e2")),
     Block("s", 2, "m/s", "sliding variable (NaN for laws without one)", ("s1", "s2")),
-    Block("meas", N_MEAS, "SI", "what the controller saw",
+    Block("meas", N_MEAS, "SI", "what the controller's law used (the measurement, its pose bridged over slips)",
           tuple("meas_" + n for n in MEASUREMENT.columns())),
     Block("saturated", 1, "-", "1 when the command was scaled to its limit"),
     Block("gain", 1, "m/s^2", "switching gain in use (NaN for laws without one)"),
+    Block("slip", 2, "-", "1 when the traction control flagged the wheel slipping", ("slip_r", "slip_l")),
+    Block("bridged", 1, "-", "1 when the pose the controller used was dead-reckoned over a slip"),
+    Block("traction_limit", 1, "N m", "the traction control's learned torque limit"),
 ))
 N_REC = RECORD.width
 
@@ -188,5 +196,8 @@ R_S = RECORD.start("s")
 R_MEAS = RECORD.start("meas")
 R_SAT = RECORD.start("saturated")
 R_GAIN = RECORD.start("gain")
+R_SLIP = RECORD.start("slip")
+R_BRIDGED = RECORD.start("bridged")
+R_TLIMIT = RECORD.start("traction_limit")
 STATUS_OK, STATUS_DIVERGED, STATUS_NONFINITE, STATUS_RUNAWAY, STATUS_SAFE_STOP = (
     STATUS_CODES[n] for n in ("ok", "diverged", "non-finite", "runaway", "safe-stop"))

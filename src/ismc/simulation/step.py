@@ -18,6 +18,7 @@ import numpy as np
 
 from ismc.control import registry
 from ismc.control.controller import Controller
+from ismc.control.traction_control import N_TRACTION, TRACTION_LIMIT
 from ismc.errors import ParameterError, check_positive, fmt_value
 from ismc.references.trajectories import Reference
 from ismc.simulation import layout as L
@@ -28,10 +29,13 @@ from ismc.simulation.packing import KernelKey, controller_record, kernel_key, re
 class ControllerState(NamedTuple):
     """law: the law's state (a NamedTuple of its module, e.g. ``State(sigma1, sigma2, mu1, mu2)``
     for the ISMC); speed_command: the integrated (v [m/s], omega [rad/s]) set-points (speed
-    robots; for a velocity-level law, the set-point last sent)."""
+    robots; for a velocity-level law, the set-point last sent); traction: the traction
+    control's state (`ismc.control.traction_control`, N_TRACTION numbers: last rim speeds and
+    commands, the learned limit, the odometry's correction)."""
 
     law: tuple
     speed_command: tuple[float, float]
+    traction: tuple = ()
 
 
 def _measurement(measurement) -> tuple:
@@ -73,12 +77,16 @@ def _check_state(state: ControllerState, law_state: type) -> None:
         raise ParameterError(f"state.law is a {type(state.law).__module__}.{type(state.law).__name__}, the "
                              f"state of another law; this stepper's law takes {law_state.__module__}."
                              f"{law_state.__name__}: pass the state its own init or update returned")
-    for part, values in (("law", state.law), ("speed_command", state.speed_command)):
+    if len(state.traction) != N_TRACTION:
+        raise ParameterError(f"state.traction must be the {N_TRACTION} numbers that init or update returned, "
+                             f"got {len(state.traction)}")
+    for part, values in (("law", state.law), ("speed_command", state.speed_command), ("traction", state.traction)):
         if not isinstance(values, tuple):
             raise ParameterError(f"state.{part} must be the tuple that init or update returned, "
                                  f"got {type(values).__name__}")
         for i, v in enumerate(values):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            unlimited = part == "traction" and i == TRACTION_LIMIT and v == math.inf  # no torque limit
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) or unlimited):
                 raise ParameterError(f"state.{part}[{i}] must be a finite number, got {v!r}; pass the "
                                      f"state that init or update returned")
 
@@ -123,7 +131,7 @@ class StepController:
         """State at the first sample: s(t) = 0 for the sliding-mode laws, speed command = the
         measured velocity."""
         st, cs = self._kernel.step_init(self._cp, self._rp, _time(t), _measurement(measurement))
-        return ControllerState(law=st, speed_command=cs)
+        return ControllerState(law=st, speed_command=cs[:2], traction=cs[2:])
 
     def update(self, t: float, measurement, state: ControllerState):
         """-> (command (2,), new state, info). command: wheel torques (right, left) [N m], or rim
@@ -137,13 +145,30 @@ class StepController:
                                  f"got {type(state).__name__}")
         _check_state(state, self._law_state)
         cmd_r, cmd_l, st, cs, info = self._kernel.step_update(
-            self._cp, self._rp, state.law, state.speed_command, _time(t), _measurement(measurement))
+            self._cp, self._rp, state.law, tuple(state.speed_command) + tuple(state.traction), _time(t),
+            _measurement(measurement))
         info = np.array(info)
-        return (np.array([cmd_r, cmd_l]), ControllerState(law=st, speed_command=cs),
+        return (np.array([cmd_r, cmd_l]), ControllerState(law=st, speed_command=cs[:2], traction=cs[2:]),
                 {"e": info[L.INFO.slice("e")], "s": info[L.INFO.slice("s")],
                  "z": info[L.INFO.slice("z")], "saturated": bool(info[L.INFO.index("saturated")]),
                  "gain": float(info[L.INFO.index("gain")]),
-                 "safe_stop": bool(info[L.INFO.index("safe_stop")])})
+                 "safe_stop": bool(info[L.INFO.index("safe_stop")]),
+                 "slip": info[L.INFO.slice("slip")].astype(bool), "bridged": bool(info[L.INFO.index("bridged")]),
+                 "traction_limit": float(info[L.INFO.index("traction_limit")]),
+                 "seen": info[L.INFO.slice("seen")]})
+
+
+def record_info(row: np.ndarray, info: dict) -> None:
+    """Write the controller's part of a record row (layout.RECORD) from `update`'s info, as the
+    simulation kernel writes it: s, saturated, gain, slip, bridged, traction_limit, and the
+    measurement the law used (meas). For loops outside the kernel (MuJoCo, a real robot)."""
+    row[L.R_S:L.R_S + 2] = info["s"]
+    row[L.R_MEAS:L.R_MEAS + L.N_MEAS] = info["seen"]
+    row[L.R_SAT] = float(info["saturated"])
+    row[L.R_GAIN] = info["gain"]
+    row[L.R_SLIP:L.R_SLIP + 2] = info["slip"]
+    row[L.R_BRIDGED] = float(info["bridged"])
+    row[L.R_TLIMIT] = info["traction_limit"]
 
 
 def _plant_for(controller: Controller):

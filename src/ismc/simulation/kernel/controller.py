@@ -15,8 +15,9 @@ the run with status "safe-stop").
 import numpy as np
 from numba import njit
 
-from ismc.control.command import MAX_PLAUSIBLE_SPEED, speed_command, torque_command, velocity_command
+from ismc.control.command import MAX_PLAUSIBLE_SPEED, speed_command, torque_command_within, velocity_command
 from ismc.control.laws.base import output_errors
+from ismc.control.traction_control import traction_commit, traction_init, traction_observe
 
 # --- specialization (replaced in generated kernels) ---
 from ismc.simulation.kernel.flags import CMD_SPEED, CMD_TORQUE, COMMAND, law_commit, law_init, law_update
@@ -27,9 +28,10 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inl
 
 @njit(**_JIT)
 def controller_init(cp, t, m, r):
-    """-> (law state, command state): the law's own start, and the speed set-points starting
-    from the measured velocity (speed robots)."""
-    return law_init(cp, t, m, r), (m[3], m[4])
+    """-> (law state, command state): the law's own start; the command state is the speed
+    set-points starting from the measured velocity (speed robots), then the traction state
+    (`ismc.control.traction_control`, N_TRACTION values)."""
+    return law_init(cp, t, m, r), (m[3], m[4]) + traction_init(cp, m)
 
 
 @njit(**_JIT)
@@ -43,12 +45,21 @@ def plausible(cp, m):
 def controller_update(cp, st, cs, t, m, r):
     """-> (cmd_r, cmd_l, law state, command state, info (layout.INFO order)). The command is
     wheel torques [N m], or rim-speed set-points [m/s] for a speed robot. The command state is
-    the (v, omega) set-point sent [m/s, rad/s] (speed robots)."""
+    the (v, omega) set-point sent [m/s, rad/s] (speed robots), then the traction state. On
+    torque robots the traction control (`ismc.control.traction_control`) sees the measurement
+    first: the law gets the bridged one, and the torques keep within the learned limit."""
+    tc = cs[2:]
+    if COMMAND == CMD_TORQUE and plausible(cp, m):
+        m, slip_r, slip_l, bridged, tc = traction_observe(cp, tc, m)
+    else:
+        slip_r = 0.0
+        slip_l = 0.0
+        bridged = 0.0
     e1, e2, _, _ = output_errors(cp.lookahead, m, r)
     u1, u2, s1, s2, z1, z2, gain = law_update(cp, st, t, m, r)
     if COMMAND == CMD_TORQUE:
-        cmd_r, cmd_l, ur, wr, scale = torque_command(cp, u1, u2)
-        cs_new = cs
+        cmd_r, cmd_l, ur, wr, scale = torque_command_within(cp, u1, u2, tc[6])
+        cs_new = (cs[0], cs[1])
     elif COMMAND == CMD_SPEED:
         cmd_r, cmd_l, vn, wn, ur, wr, scale = speed_command(cp, cs[0], cs[1], m[3], m[4], u1, u2)
         cs_new = (vn, wn)
@@ -65,4 +76,7 @@ def controller_update(cp, st, cs, t, m, r):
         if COMMAND != CMD_TORQUE:
             cs_new = (0.0, 0.0)
         safe_stop = 1.0
-    return cmd_r, cmd_l, st, cs_new, (e1, e2, s1, s2, z1, z2, 1.0 if saturated else 0.0, gain, safe_stop)
+    if COMMAND == CMD_TORQUE:
+        tc = traction_commit(tc, cmd_r, cmd_l)
+    return cmd_r, cmd_l, st, cs_new + tc, (e1, e2, s1, s2, z1, z2, 1.0 if saturated else 0.0, gain, safe_stop,
+                                           slip_r, slip_l, bridged, tc[6], m[0], m[1], m[2], m[3], m[4])
