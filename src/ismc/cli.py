@@ -68,6 +68,23 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
 
 
+def _mu(text: str) -> float:
+    """argparse type for --mu: a tyre-floor friction coefficient in `ismc.plants.MU_RANGE`."""
+    from ismc.plants import check_mu
+    try:
+        value = float(text)
+    except ValueError:
+        value = text
+    try:
+        return check_mu(value, "value")
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
+
+
+_MU_HELP = ("the MuJoCo plant's tyre-floor friction coefficient, in [0.05, 2] (default: the MJCF's 0.8, "
+            "rubber on a hard floor); with --torque-limit driver the controller is told nothing of it")
+
+
 #: Help of `ismc batch` options that `batch_cli.configure_parser` leaves without one.
 _BATCH_HELP = {"--controller": "outer law: the paper's PID, or the ISMC built on it"}
 
@@ -98,9 +115,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", choices=tuple(SCENARIOS), default="koala-lab",
                      help="plant: the nominal Koala (ideal), or the Koala with a lab's imperfections "
                           "(default: %(default)s, as every command)")
-    sim.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic",
-                     help="the compiled analytic plant, or the MuJoCo Koala (needs ismc[mujoco]; the "
-                          "controller's traction model is then the MJCF's) (default: %(default)s)")
+    sim.add_argument("--plant", choices=("analytic", "mujoco", "mujoco-diffdrive"), default="analytic",
+                     help="the compiled analytic plant, the MuJoCo Koala, or the MuJoCo two-wheel robot with "
+                          "ball casters (needs ismc[mujoco]; the controller's traction model is then the "
+                          "MJCF's) (default: %(default)s)")
+    sim.add_argument("--mu", type=_mu, default=None, metavar="MU", help=_MU_HELP)
     sim.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of samples (default: the reference's length)")
     sim.add_argument("--transient", type=_positive_float, default=None, metavar="S",
@@ -122,9 +141,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="output directory, created if needed (default: %(default)s)")
     rep.add_argument("--scenario", choices=tuple(SCENARIOS), default="koala-lab",
                      help="plant the experiment runs on (default: %(default)s)")
-    rep.add_argument("--plant", choices=("analytic", "mujoco"), default="analytic",
-                     help="the compiled analytic plant, or the MuJoCo Koala (needs ismc[mujoco]) "
-                          "(default: %(default)s)")
+    rep.add_argument("--plant", choices=("analytic", "mujoco", "mujoco-diffdrive"), default="analytic",
+                     help="the compiled analytic plant, the MuJoCo Koala, or the MuJoCo two-wheel robot with "
+                          "ball casters (needs ismc[mujoco]) (default: %(default)s)")
+    rep.add_argument("--mu", type=_mu, default=None, metavar="MU", help=_MU_HELP)
     rep.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
                      help="keep each wheel within the floor's grip as the controller models it, or "
                           "the driver's limit alone (default: %(default)s)")
@@ -278,19 +298,24 @@ def _simulate(args, ap) -> int:
     from ismc.simulation.simulate import simulate
 
     reference = make_reference(args.reference)
+    if args.mu is not None and args.plant == "analytic":
+        ap.error("--mu sets a MuJoCo plant's floor: give --plant mujoco or mujoco-diffdrive "
+                 "(the analytic plant's floor is the --scenario's)")
     try:
         if args.out is not None:
             check_output_dir("--out", args.out)
         cfg = paper_experiment(args.controller, args.scenario, reference=reference, ts=args.ts,
                                t_end=args.t_end, seed=args.seed)
         cfg = cfg.replace(transient_s=window(args.transient, cfg.end_time))
-        if args.plant == "mujoco":  # as `ismc reproduce --plant mujoco` runs it
+        if args.plant != "analytic":  # as `ismc reproduce --plant mujoco` runs it
+            from ismc.plants import MUJOCO_PLANTS
             from ismc.plants.mujoco_koala import prepare, simulate_mujoco
-            cfg = prepare(cfg)
-            try:
-                result = simulate_mujoco(cfg)  # refuses what the MuJoCo plant does not model, up front
+            robot = MUJOCO_PLANTS[args.plant]
+            cfg = prepare(cfg, robot=robot, mu=args.mu)
+            try:  # refuses what the MuJoCo plant does not model, up front
+                result = simulate_mujoco(cfg, robot=robot, mu=args.mu)
             except ParameterError as exc:
-                raise ParameterError(f"--plant mujoco: {exc}") from None
+                raise ParameterError(f"--plant {args.plant}: {exc}") from None
         else:
             result = simulate(cfg)  # refuses a record that will not fit in memory before running
     except ParameterError as exc:
@@ -301,7 +326,9 @@ def _simulate(args, ap) -> int:
                      f"{lat:g} s (a command acts within its own sample); give a longer --ts or --scenario ideal")
         ap.error(as_flags(str(exc), ("t_end", "ts", "seed")))
     m = compute_metrics(result)
-    on = " on the MuJoCo plant" if args.plant == "mujoco" else ""
+    on = {"analytic": "", "mujoco": " on the MuJoCo plant",
+          "mujoco-diffdrive": " on the MuJoCo plant (two-wheel diffdrive)"}[args.plant]
+    on += f", floor mu {args.mu:g}" if args.mu is not None else ""
     print(f"{args.controller} on {args.reference}, scenario {args.scenario}{on}, "
           f"{cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
     print(format_metrics({args.controller: m}, window_s=cfg.transient_s))
@@ -534,7 +561,10 @@ def _dispatch(argv) -> int:
             check_output_dir("--out", args.out)
             from ismc.experiments.reproduce import configs
             configs(args.scenario, t_end=args.t_end, transient_s=args.transient)  # refusals before any work
-            reproduce(args.out, scenario=args.scenario, echo=print, plant=args.plant,
+            if args.mu is not None and args.plant == "analytic":
+                raise ParameterError("--mu sets a MuJoCo plant's floor: give --plant mujoco or mujoco-diffdrive "
+                                     "(the analytic plant's floor is the --scenario's)")
+            reproduce(args.out, scenario=args.scenario, echo=print, plant=args.plant, mu=args.mu,
                       t_end=args.t_end, transient_s=args.transient,
                       torque_limit=args.torque_limit, workers=args.workers,
                       progress=None if args.no_progress else _progress, command=command)

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import time
 from pathlib import Path
 
 import ismc
 from ismc.experiments.scenarios import SCENARIOS, paper_experiment
 from ismc.errors import ParameterError, check_choice, check_int_range
+from ismc.plants import MUJOCO_PLANTS, check_mu
 from ismc.simulation.metrics import compute_metrics
 from ismc.simulation.simulate import simulate
 from ismc.simulation.ahead import precompile
@@ -146,7 +148,7 @@ def narrative(metrics: dict, scenario: str, ismc_result=None) -> str:
 def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=print, progress=None,
               t_end: float | None = None, transient_s: float | None = None,
               command: str | None = None, plant: str = "analytic", torque_limit: str = "traction",
-              workers: int = 2) -> dict:
+              workers: int = 2, mu: float | None = None) -> dict:
     """Run, store, plot and report. Returns the metrics dict written to metrics.json.
 
     Parameters
@@ -165,11 +167,16 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     command : str, optional
         The command line shown in the report's provenance (default: this process's argv).
     plant : str
-        "analytic" (the compiled kernel) or "mujoco" (`ismc.plants.mujoco_koala`, the runs in 2
-        processes; the controller's traction model is then the MJCF's, `traction_aware`).
+        "analytic" (the compiled kernel), "mujoco" (the MuJoCo Koala, `ismc.plants.mujoco_koala`)
+        or "mujoco-diffdrive" (the MuJoCo two-wheel robot with ball casters); the MuJoCo runs go
+        in `workers` processes, the controller's nominal model is the robot's (`prepare`).
     torque_limit : str
         "traction" (default: each wheel kept within the floor's grip as the controller models
-        it) or "driver" (the driver's limit alone).
+        it; on a MuJoCo plant the MJCF's on the floor `mu`, `traction_aware`) or "driver" (the
+        driver's limit alone: the controller is told nothing of the floor, traction_mu = 0).
+    mu : float, optional
+        The MuJoCo plant's tyre-floor friction (`ismc.plants.MU_RANGE`; default: the MJCF's 0.8).
+        Refused on the analytic plant, whose floor is the scenario's.
     workers : int
         Processes the MuJoCo runs are spread over (default 2; the analytic runs are compiled and
         run in this process).
@@ -181,16 +188,24 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
 
     say = progress if progress is not None else (lambda line: None)
     check_choice("scenario", scenario, tuple(SCENARIOS))
-    check_choice("plant", plant, ("analytic", "mujoco"))
+    check_choice("plant", plant, ("analytic", *MUJOCO_PLANTS))
     check_int_range("workers", workers, 1, 256)
+    on_mujoco = plant != "analytic"
+    if mu is not None:
+        if not on_mujoco:
+            raise ParameterError(f"mu (--mu) sets a MuJoCo plant's floor: give plant {' or '.join(MUJOCO_PLANTS)}; "
+                                 f"the analytic plant's floor is the scenario's")
+        mu = check_mu(mu)
     out = Path(out_dir)
     t0 = time.perf_counter()
     cfgs = configs(scenario, t_end=t_end, transient_s=transient_s,
                    torque_limit=torque_limit)  # checks t_end before any work
-    if plant == "mujoco":
-        from ismc.plants.mujoco_koala import prepare, simulate_mujoco, simulate_mujoco_batch
-        cfgs = {n: prepare(c, torque_limit) for n, c in cfgs.items()}
-        simulate_one = simulate_mujoco
+    if on_mujoco:
+        from ismc.plants.mujoco_koala import model_facts, prepare, simulate_mujoco, simulate_mujoco_batch
+        robot = MUJOCO_PLANTS[plant]
+        cfgs = {n: prepare(c, torque_limit, robot=robot, mu=mu) for n, c in cfgs.items()}
+        simulate_one = functools.partial(simulate_mujoco, robot=robot, mu=mu)
+        floor_mu = model_facts(robot=robot, mu=mu).mu
     else:
         simulate_one = simulate
         # the laws' kernels not yet on disk, compiled side by side on the cores (announced)
@@ -207,13 +222,14 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     speed_path = cfgs["pid"].plant.speed_interface.enabled
     steps = len(cfgs) + (1 if latency > 0 else 0) + (1 if speed_path else 0) + 1
     results = {}
-    if plant == "mujoco":  # in parallel over the cores: each run is a Python loop over MuJoCo steps
-        say(f"[1/{steps}] {', '.join(cfgs)}: simulating {cfgs['pid'].end_time:g} s on MuJoCo ({scenario}) ...")
+    if on_mujoco:  # in parallel over the cores: each run is a Python loop over MuJoCo steps
+        say(f"[1/{steps}] {', '.join(cfgs)}: simulating {cfgs['pid'].end_time:g} s on MuJoCo {robot}, "
+            f"floor mu {floor_mu:g} ({scenario}) ...")
         t_run = time.perf_counter()
-        results = dict(zip(cfgs, simulate_mujoco_batch(list(cfgs.values()), workers=workers)))
+        results = dict(zip(cfgs, simulate_mujoco_batch(list(cfgs.values()), workers=workers, robot=robot, mu=mu)))
         say(f"[{len(cfgs)}/{steps}] {', '.join(r.status for r in results.values())} in {time.perf_counter() - t_run:.2f} s")
     for i, (name, cfg) in enumerate(cfgs.items(), 1):
-        if plant == "mujoco":
+        if on_mujoco:
             break
         say(f"[{i}/{steps}] {name}: simulating {cfg.end_time:g} s on {scenario} ...")
         t_run = time.perf_counter()
@@ -228,7 +244,10 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
                      "ismc_version": ismc.__version__,
                      "command": f"ismc reproduce --scenario {scenario}"
                                 + (f" --plant {plant}" if plant != "analytic" else "")
+                                + (f" --mu {mu:g}" if mu is not None else "")
                                 + (f" --torque-limit {torque_limit}" if torque_limit != "traction" else "")}
+    if on_mujoco:  # the floor the MuJoCo robot ran on, whether or not the controller was told it
+        metrics["floor_mu"] = floor_mu
     for name, res in stored.items():
         m = compute_metrics(res)
         m["status"] = res.status
@@ -264,7 +283,8 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     summary, _, discussion = narrative(metrics, scenario, stored["ismc"]).partition("\n\n")
     write_report(out / "report.html", results=stored,
                  metrics={k: metrics[k] for k in RUNS}, scenario=scenario,
-                 scenario_doc=SCENARIO_DOCS[scenario], paper=PAPER, figures=svgs,
+                 scenario_doc=SCENARIO_DOCS[scenario] + (_mujoco_doc(plant, floor_mu, torque_limit) if on_mujoco else ""),
+                 paper=PAPER, figures=svgs,
                  narrative=summary, discussion=discussion, provenance=provenance(command=command),
                  paths=side)
     write_json_atomic(out / "metrics.json", metrics)  # the commit mark: the report is there
@@ -277,6 +297,16 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     echo(f"simulated in {t_sim:.2f} s; wrote {out}/ ({', '.join(figures)}, metrics.json, report.html) "
          f"in {elapsed:.1f} s")
     return metrics
+
+
+def _mujoco_doc(plant: str, mu: float, torque_limit: str) -> str:
+    """What the report's scenario paragraph adds on a MuJoCo plant: the body and the floor."""
+    body = {"mujoco": "the MuJoCo Koala (six wheels, skid-steer)",
+            "mujoco-diffdrive": "the MuJoCo two-wheel robot with a ball caster ahead and one behind"}[plant]
+    told = ("the controller is told the floor's grip" if torque_limit == "traction"
+            else "the controller is told nothing of the floor")
+    return (f" Here these layers act around {body}, whose body, wheels and contacts are MuJoCo's, on a floor of "
+            f"tyre friction mu = {mu:g}; {told} (docs/mujoco.md).")
 
 
 def summary_table(metrics: dict, scenario: str) -> str:

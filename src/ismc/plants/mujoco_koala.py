@@ -1,5 +1,12 @@
 """The Koala as a MuJoCo model: a second, independent plant for the same closed-loop experiments.
 
+Two robots are packaged (`ROBOTS`): the Koala (``koala.xml``, six wheels, skid-steer) and a small
+two-wheel differential drive with a ball caster ahead and one behind (``diffdrive.xml``, built so
+that its traction limit, 0.21 N m per driven wheel, is below the driver's 0.3 N m). Either runs on
+a floor of a chosen tyre friction (``mu=``: every contact geom's sliding friction is set in the
+loaded model, and `ModelFacts.mu` reports it); the controller is told of it only through
+`prepare(..., torque_limit="traction")`.
+
 The body, the six wheels and the contacts are MuJoCo's (``koala.xml`` beside this file; every
 value's reason is in its comments and in docs/mujoco.md): traction comes from contact friction,
 so the driven wheels can spin, the robot can skid, and the four outer wheels (geared to the
@@ -26,8 +33,9 @@ one run, with `plant.robot` replaced by the MJCF's own mass, yaw inertia, rollin
 The plant's `traction` layer is the analytic plant's model of the contact; here the contact is
 MuJoCo's own (the MJCF's), so that layer's values are not used (and a traction layer on another
 floor than the MJCF's, a different mu such as koala-lab-slippery's, is refused rather than
-ignored). Not supported on this plant (a one-line ParameterError says so): the speed interface,
-torque disturbances, sensor noise and whole-sample measurement delay.
+ignored; build the model on that floor instead, ``mu=``). Not supported on this plant (a
+one-line ParameterError says so): the speed interface, torque disturbances, sensor noise and
+whole-sample measurement delay.
 """
 from __future__ import annotations
 
@@ -45,6 +53,7 @@ from ismc.control.linearization import output
 from ismc.errors import ParameterError, check_choice, check_int_range, check_positive
 from ismc.models.plant import Plant
 from ismc.models.robot import RobotParams
+from ismc.plants import check_mu
 from ismc.references.trajectories import evaluate_reference
 from ismc.simulation import layout as L
 from ismc.simulation.config import SimulationConfig
@@ -58,6 +67,60 @@ SETTLE_S = 0.3          # [s] the robot settles on its wheels before t = 0 (cont
 DRIVEN = ("wheel_r", "wheel_l")  # joint names of the driven middle pair (right, left)
 
 
+@dataclass(frozen=True)
+class MujocoRobot:
+    """A packaged MuJoCo robot: its MJCF (a file of ``ismc.plants``) and what differs between robots.
+
+    name: the robot's key in `ROBOTS`; file: the MJCF; nominal: the controller's model of the
+    robot (its data sheet: `prepare` gives it to the controller; the Koala's is the paper's);
+    driven: the driven wheels' joint names (right, left), which are also their bodies' and tyre
+    geoms' names; motors: the actuators on them (right, left); chassis: the body with the free
+    joint (the first joint of the model). Every other hinge is a wheel that rolls with its side
+    (reset gives it its rolling speed); casters (ball joints, slide joints) start at rest."""
+
+    name: str
+    file: str
+    nominal: RobotParams
+    driven: tuple = DRIVEN
+    motors: tuple = ("motor_r", "motor_l")
+    chassis: str = "chassis"
+
+    def path(self) -> str:
+        """Path of the packaged MJCF."""
+        return str(resources.files("ismc.plants") / self.file)
+
+
+#: The packaged robots. The differential drive's data sheet: 3.6 kg, 45 mm wheels, 0.25 m track, and
+#: the yaw inertia its MJCF has (0.033 kg m^2, `model_facts`), the figures a builder would give.
+ROBOTS = {
+    "koala": MujocoRobot("koala", "koala.xml", RobotParams()),
+    "diffdrive": MujocoRobot("diffdrive", "diffdrive.xml",
+                             RobotParams(mass=3.6, inertia=0.033, wheel_radius_right=0.045,
+                                         wheel_radius_left=0.045, axle_length=0.25)),
+}
+
+
+def robot_spec(robot) -> MujocoRobot:
+    """`robot` as a `MujocoRobot`: a key of `ROBOTS` or a MujocoRobot itself."""
+    if isinstance(robot, MujocoRobot):
+        return robot
+    return ROBOTS[check_choice("robot", robot, tuple(ROBOTS))]
+
+
+def _load(mj, path: str | None, robot: MujocoRobot, mu: float | None):
+    """The MjModel of `path` (default: the robot's packaged MJCF), on a floor of `mu` if given:
+    every geom that can touch the floor (any collidable geom but the floor plane) gets sliding
+    friction mu. They all have priority over the floor, so their friction is the contact's."""
+    m = mj.MjModel.from_xml_path(path or robot.path())
+    if mu is not None:
+        mu = check_mu(mu)
+        floor = m.geom("floor").id
+        for g in range(m.ngeom):
+            if g != floor and (m.geom_contype[g] or m.geom_conaffinity[g]):
+                m.geom_friction[g, 0] = mu
+    return m
+
+
 def _mujoco():
     try:
         import mujoco
@@ -66,9 +129,9 @@ def _mujoco():
     return mujoco
 
 
-def model_path() -> str:
-    """Path of the packaged MJCF model, koala.xml."""
-    return str(resources.files("ismc.plants") / "koala.xml")
+def model_path(robot="koala") -> str:
+    """Path of the packaged MJCF model of `robot` (default: koala.xml)."""
+    return robot_spec(robot).path()
 
 
 def traction_torque_limit(mu: float, mass: float, driven_share: float, wheel_radius: float, *,
@@ -118,21 +181,28 @@ class ModelFacts:
                            wheel_radius_left=self.wheel_radius, axle_length=self.axle_length)
 
 
-@lru_cache(maxsize=4)
-def model_facts(path: str | None = None) -> ModelFacts:
-    """Measure `ModelFacts` of the MJCF at `path` (default: the packaged koala.xml)."""
+def model_facts(path: str | None = None, *, robot="koala", mu: float | None = None) -> ModelFacts:
+    """Measure `ModelFacts` of the MJCF at `path` (default: the packaged MJCF of `robot`, "koala"
+    or "diffdrive"), on a floor of tyre friction `mu` (default: the MJCF's own)."""
+    spec = robot_spec(robot)
+    return _model_facts(path, spec, None if mu is None else check_mu(mu))
+
+
+@lru_cache(maxsize=16)
+def _model_facts(path, spec: MujocoRobot, mu) -> ModelFacts:
     mj = _mujoco()
-    m = mj.MjModel.from_xml_path(path or model_path())
+    m = _load(mj, path, spec, mu)
     d = mj.MjData(m)
     for _ in range(int(round(SETTLE_S / m.opt.timestep))):
         mj.mj_step(m, d)
-    chassis = m.body("chassis").id
+    chassis = m.body(spec.chassis).id
     mass = float(m.body_subtreemass[chassis])
     full = np.zeros((m.nv, m.nv))
     mj.mj_fullM(m, d, full)
     yaw = float(full[5, 5])  # free joint's z rotation: about the body origin P, the whole robot
-    geoms = [m.geom(name).id for name in DRIVEN]
-    axle = float(abs(m.body(DRIVEN[0]).pos[1] - m.body(DRIVEN[1]).pos[1]))
+    driven = spec.driven
+    geoms = [m.geom(name).id for name in driven]
+    axle = float(abs(m.body(driven[0]).pos[1] - m.body(driven[1]).pos[1]))
     mu = float(m.geom_friction[geoms[0], 0])
     normal, rolling = 0.0, []
     force = np.zeros(6)
@@ -154,22 +224,32 @@ def model_facts(path: str | None = None) -> ModelFacts:
 
 def traction_aware(controller: Controller, facts: ModelFacts | None = None) -> Controller:
     """`controller` with the MJCF's traction model: traction_mu = the tyres' mu, driven_share =
-    the middle wheel's measured share of the weight (what a side can count on in a turn, when
-    its outer wheels slide sideways). The command stage then keeps each wheel's torque within
-    mu share m g R of the controller's nominal model, both wheels scaled alike."""
+    a driven wheel's measured share of the weight (on the Koala the middle wheel's: what a side
+    can count on in a turn, when its outer wheels slide sideways). The command stage then keeps
+    each wheel's torque within mu share m g R of the controller's nominal model, both wheels
+    scaled alike."""
     facts = facts or model_facts()
     return dataclasses.replace(controller, traction_mu=facts.mu, driven_share=facts.driven_share)
 
 
 def prepare(config: SimulationConfig, torque_limit: str = "traction", *,
-            facts: ModelFacts | None = None) -> SimulationConfig:
-    """`config` as ``--plant mujoco`` runs it (`ismc simulate`, `ismc reproduce`): with
-    torque_limit "traction" the controller's traction model is the MJCF's (`traction_aware`),
-    with "driver" the controller is left as given (the driver's limit alone)."""
+            facts: ModelFacts | None = None, robot="koala", mu: float | None = None) -> SimulationConfig:
+    """`config` as ``--plant mujoco`` / ``mujoco-diffdrive`` runs it (`ismc simulate`, `ismc
+    reproduce`): the controller's nominal model is the robot's data sheet (`MujocoRobot.nominal`;
+    the Koala's is the paper's, which the config already has); with torque_limit "traction" the
+    controller's traction model is the MJCF's on the floor `mu` (`traction_aware`), with "driver"
+    the controller is told nothing of the floor (its traction_mu is set to 0: the driver's limit
+    alone, whatever the config had)."""
     check_choice("torque_limit", torque_limit, ("traction", "driver"))
+    spec = robot_spec(robot)
+    ctrl = config.controller
+    if spec.name != "koala" and ctrl.nominal != spec.nominal:  # the Koala's: the config's (the paper's)
+        ctrl = dataclasses.replace(ctrl, nominal=spec.nominal)
     if torque_limit == "driver":
-        return config
-    return config.replace(controller=traction_aware(config.controller, facts))
+        ctrl = dataclasses.replace(ctrl, traction_mu=0.0) if ctrl.traction_mu else ctrl
+    else:
+        ctrl = traction_aware(ctrl, facts or model_facts(robot=spec, mu=mu))
+    return config if ctrl is config.controller else config.replace(controller=ctrl)
 
 
 # --------------------------------------------------------------------------- the physics
@@ -199,25 +279,31 @@ def _check_plant(plant: Plant) -> None:
 
 
 class KoalaSim:
-    """One MuJoCo Koala with the Python actuator layers: the physics between two samples.
+    """One MuJoCo robot with the Python actuator layers: the physics between two samples.
 
     plant: its friction, actuator and command latency are used (the body is the MJCF's).
+    robot: "koala" (default) or "diffdrive" (`ROBOTS`), or a `MujocoRobot`; path: another MJCF
+    with that robot's names; mu: the floor's tyre friction (default: the MJCF's; `ismc.plants.MU_RANGE`).
     State read by `state()`: (N_STATE,) = x, y [m], theta [rad, unwrapped], v [m/s] (forward
     speed of P), omega [rad/s], phi_r, phi_l [rad] (driven joint angles since t = 0), tau_r,
     tau_l [N m] (the lagged motor torques, before the envelope, as the analytic plant's),
     phidot_r, phidot_l [rad/s] (the driven joints' spin); tread_r, tread_l are 0 (MuJoCo's
     contact has no tread state)."""
 
-    def __init__(self, plant: Plant, *, path: str | None = None):
+    def __init__(self, plant: Plant, *, path: str | None = None, robot="koala", mu: float | None = None):
         mj = _mujoco()
         _check_plant(plant)
+        spec = robot_spec(robot)
         self._mj = mj
-        self.model = m = mj.MjModel.from_xml_path(path or model_path())
+        self.robot = spec
+        self.model = m = _load(mj, path, spec, mu)
         self.data = mj.MjData(m)
         self.h = float(m.opt.timestep)
         f, a = plant.friction, plant.actuator
-        self._jr = [m.joint(n).qposadr[0] for n in DRIVEN]
-        self._dr = [m.joint(n).dofadr[0] for n in DRIVEN]
+        driven = spec.driven
+        self._jr = [m.joint(n).qposadr[0] for n in driven]
+        self._dr = [m.joint(n).dofadr[0] for n in driven]
+        self._act = [m.actuator(n).id for n in spec.motors]
         for dof, coul, visc in zip(self._dr, (f.coulomb_right, f.coulomb_left), (f.viscous_right, f.viscous_left)):
             m.dof_frictionloss[dof] = coul  # the config's friction, not the XML's defaults
             m.dof_damping[dof] = visc
@@ -229,10 +315,11 @@ class KoalaSim:
         self.tau = [0.0, 0.0]
         self._phi0 = [0.0, 0.0]
         self._theta = 0.0
-        self._geom_radius = float(m.geom_size[m.geom(DRIVEN[0]).id, 0])
-        self._radius = model_facts(path).wheel_radius  # rolling radius, for the initial wheel speeds
-        self._half_axle = 0.5 * abs(m.body(DRIVEN[0]).pos[1] - m.body(DRIVEN[1]).pos[1])
-        self._chassis = m.body("chassis").id
+        self._geom_radius = float(m.geom_size[m.geom(driven[0]).id, 0])
+        self.facts = model_facts(path, robot=spec, mu=mu)
+        self._radius = self.facts.wheel_radius  # rolling radius, for the initial wheel speeds
+        self._half_axle = 0.5 * abs(m.body(driven[0]).pos[1] - m.body(driven[1]).pos[1])
+        self._chassis = m.body(spec.chassis).id
 
     def reset(self, pose, velocity=(0.0, 0.0)) -> None:
         """Place the robot at pose (x, y, theta), let it settle on its wheels (SETTLE_S, no torque),
@@ -274,7 +361,7 @@ class KoalaSim:
         th = self._yaw()
         x[L.X_X], x[L.X_Y], x[L.X_TH] = d.qpos[0], d.qpos[1], th
         x[L.X_V] = d.qvel[0] * math.cos(th) + d.qvel[1] * math.sin(th)
-        x[L.X_W] = d.xmat[self.model.body("chassis").id].reshape(3, 3)[2] @ d.qvel[3:6]
+        x[L.X_W] = d.xmat[self._chassis].reshape(3, 3)[2] @ d.qvel[3:6]
         x[L.X_PHI_R] = d.qpos[self._jr[0]] - self._phi0[0]
         x[L.X_PHI_L] = d.qpos[self._jr[1]] - self._phi0[1]
         x[L.X_TAU_R], x[L.X_TAU_L] = self.tau
@@ -309,13 +396,14 @@ class KoalaSim:
         new = (_clip(new[0], tlim), _clip(new[1], tlim))
         tr, tl = self.tau
         dr, dl = self._dr
+        ar, al = self._act
         ctrl, qvel = d.ctrl, d.qvel
         for i in range(n_steps):
             ur, ul = old if i < lat else new
             tr += alpha * (ur - tr)
             tl += alpha * (ul - tl)
-            ctrl[0] = _envelope(tr, qvel[dr], stall, w0)
-            ctrl[1] = _envelope(tl, qvel[dl], stall, w0)
+            ctrl[ar] = _envelope(tr, qvel[dr], stall, w0)
+            ctrl[al] = _envelope(tl, qvel[dl], stall, w0)
             mj.mj_step(m, d)
         self.tau = [tr, tl]
 
@@ -335,22 +423,27 @@ def mujoco_config(config: SimulationConfig, facts: ModelFacts | None = None) -> 
     return config.replace(plant=dataclasses.replace(config.plant, robot=facts.robot()))
 
 
-def simulate_mujoco(config: SimulationConfig, *, path: str | None = None) -> SimulationResult:
+def simulate_mujoco(config: SimulationConfig, *, path: str | None = None, robot="koala",
+                    mu: float | None = None) -> SimulationResult:
     """Run `config` (controller, reference, ts, t_end, initial pose and velocity, plant layers)
-    on the MuJoCo Koala. Returns a `SimulationResult` with the analytic simulator's record
-    layout (N_REC columns, rows k = 0..N at t_k = k ts) and kernel_metrics from the same fold."""
+    on the MuJoCo `robot` ("koala" or "diffdrive", `ROBOTS`; or the MJCF at `path` with the
+    robot's names), on a floor of tyre friction `mu` (default: the MJCF's). The controller is run
+    as given (`prepare` makes it the robot's, and tells it the floor or not). Returns a
+    `SimulationResult` with the analytic simulator's record layout (N_REC columns, rows k = 0..N
+    at t_k = k ts) and kernel_metrics from the same fold."""
     if not isinstance(config, SimulationConfig):
         raise ParameterError(f"config must be a SimulationConfig, got {type(config).__name__}")
     from ismc.resources import check_memory
     check_memory(f"a MuJoCo record of {config.n_samples} samples", (config.n_samples + 1) * L.N_REC * 8,
                  "use a shorter t_end")
-    facts = model_facts(path)
+    spec = robot_spec(robot)
+    facts = model_facts(path, robot=spec, mu=mu)
     tr = config.plant.traction
     if tr.enabled and abs(tr.mu - facts.mu) > 1e-9:
         raise ParameterError(f"plant.traction.mu = {tr.mu:g} is not the MJCF's tyre friction ({facts.mu:g}): the "
-                             f"MuJoCo plant's contact is its own; give it an MJCF of that floor (path=...)")
+                             f"MuJoCo plant's contact is its own; build it on that floor (mu=..., --mu)")
     cfg = mujoco_config(config, facts)
-    sim = KoalaSim(cfg.plant, path=path)
+    sim = KoalaSim(cfg.plant, path=path, robot=spec, mu=mu)
     ts, n = cfg.ts, cfg.n_samples
     steps = _steps_per_sample(ts, sim.h)
     sensors = OpenLoop(cfg.plant, cfg.controller.nominal)  # the simulator's compiled encoders and odometry
@@ -402,25 +495,29 @@ def simulate_mujoco(config: SimulationConfig, *, path: str | None = None) -> Sim
                             kernel_metrics=metrics_dict(out))
 
 
-def _worker(config: SimulationConfig):
-    r = simulate_mujoco(config)
+def _worker(job):
+    config, kw = job
+    r = simulate_mujoco(config, **kw)
     return r.record, r.config, r.status, r.samples_done, r.kernel_metrics
 
 
-def simulate_mujoco_batch(configs, *, workers: int = 2) -> list[SimulationResult]:
+def simulate_mujoco_batch(configs, *, workers: int = 2, path: str | None = None, robot="koala",
+                          mu: float | None = None) -> list[SimulationResult]:
     """simulate_mujoco over `configs` (a sequence), in `workers` processes (spawned: each builds
-    its own MuJoCo model; MuJoCo and numba state are never shared). Results in input order, each
-    equal bit for bit to the same config run alone (a MuJoCo run is deterministic)."""
+    its own MuJoCo model; MuJoCo and numba state are never shared), all on the same robot and
+    floor (path, robot, mu: see `simulate_mujoco`). Results in input order, each equal bit for
+    bit to the same config run alone (a MuJoCo run is deterministic)."""
     configs = list(configs)
     workers = check_int_range("workers", workers, 1, 256)
     for i, c in enumerate(configs):
         if not isinstance(c, SimulationConfig):
             raise ParameterError(f"configs[{i}] must be a SimulationConfig, got {type(c).__name__}")
+    kw = {"path": path, "robot": robot_spec(robot), "mu": None if mu is None else check_mu(mu)}
     if workers == 1 or len(configs) <= 1:
-        return [simulate_mujoco(c) for c in configs]
+        return [simulate_mujoco(c, **kw) for c in configs]
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(min(workers, len(configs))) as pool:
-        parts = pool.map(_worker, configs, chunksize=1)
+        parts = pool.map(_worker, [(c, kw) for c in configs], chunksize=1)
     return [SimulationResult(record=rec, config=cfg, status=st, samples_done=dn, kernel_metrics=met)
             for rec, cfg, st, dn, met in parts]
 
@@ -428,13 +525,14 @@ def simulate_mujoco_batch(configs, *, workers: int = 2) -> list[SimulationResult
 # --------------------------------------------------------------------------- open loop
 
 def open_loop_mujoco(plant: Plant, commands, ts: float, *, pose=(0.0, 0.0, 0.0),
-                     path: str | None = None) -> np.ndarray:
+                     path: str | None = None, robot="koala", mu: float | None = None) -> np.ndarray:
     """MuJoCo plant driven open loop: commands (N, 2) wheel torques (right, left) [N m], each
-    held over one sample of ts [s] (no latency), on the MJCF at `path` (default: koala.xml).
+    held over one sample of ts [s] (no latency), on the MJCF at `path` (default: the packaged
+    MJCF of `robot`, koala.xml), on a floor of tyre friction `mu` (default: the MJCF's).
     Returns the state (N + 1, N_STATE) at t_k = k ts."""
     cmd = np.asarray(commands, dtype=float)
     check_positive("ts", ts)
-    sim = KoalaSim(plant, path=path)
+    sim = KoalaSim(plant, path=path, robot=robot, mu=mu)
     steps = _steps_per_sample(ts, sim.h)
     sim.reset(pose)
     out = np.zeros((cmd.shape[0] + 1, L.N_STATE))
