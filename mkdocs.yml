@@ -22,6 +22,7 @@ nav:
       - Paper notes: paper-notes.md
       - Architecture: architecture.md
       - The koala-lab scenario: koala-lab.md
+      - The speed path's lead, identified: identify.md
       - The MuJoCo Koala: mujoco.md
       - Campaigns: campaigns.md
       - Hardware: hardware.md

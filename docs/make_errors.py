@@ -215,6 +215,20 @@ for extra in (["--timeout", "1e308"], ["--timeout", "1e-320"], ["--period", "1e3
               ["--out", str(TMP / "afile")], ["--out", str(TMP / "afile" / "x")], ["--out", str(TMP / "loop1")],
               ["--out", str(TMP / "dangling")], ["--out", "/sys/ismc-x"]):
     cli("drive " + " ".join(extra).replace(str(TMP), "TMP"), *DRV, *extra)
+cli("drive --speed-lead 9", *DRV, "--speed-lead", "9")
+IDF = ["identify", "--plant", "koala-speed"]
+for extra in (["--peak", "0.6"], ["--accel", "0"], ["--accel", "5"], ["--settle", "-1"], ["--period", "nan"],
+              ["--speed-interface", "lag_time=-1"], ["--speed-interface", "nope=1"], ["--out", "x.csv"]):
+    cli("identify " + " ".join(extra), *IDF, *extra)
+cli("identify --plant koala-lab", "identify", "--plant", "koala-lab")
+cli("identify --port /nonexistent/koala", "identify", "--port", "/nonexistent/koala")
+(TMP / "empty.toml").write_text("")
+for lead in ("2.5", "-1", "nan", "nope", str(TMP / "missing.toml"), str(TMP / "empty.toml")):
+    cli(f"simulate --speed-lead {lead}".replace(str(TMP), "TMP"), "simulate", "--scenario", "koala-speed",
+        "--t-end", "1", "--speed-lead", lead)
+cli("simulate --speed-lead 0.05 on koala-lab", "simulate", "--t-end", "1", "--speed-lead", "0.05")
+api("speed_path", "lead=3", lambda: __import__("ismc.experiments.scenarios", fromlist=["x"]).speed_path(
+    paper_experiment("pid", "koala-speed").controller, paper_experiment("pid", "koala-speed").plant, lead=3.0))
 cli("koala-emulator --fault delay:5:1e308", "koala-emulator", "--link", str(TMP / "k"), "--fault", "delay:5:1e308")
 cli("koala-emulator --wall 1,2,3", "koala-emulator", "--link", str(TMP / "k"), "--wall", "1,2,3")
 cli("koala-emulator --obstacle 1,1,-0.2", "koala-emulator", "--link", str(TMP / "k"), "--obstacle", "1,1,-0.2")

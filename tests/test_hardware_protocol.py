@@ -206,6 +206,6 @@ def test_emulated_plant_speed_loop_counters_and_wrap():
 
 
 def test_emulated_plant_refuses_a_plant_without_the_speed_loop():
-    with pytest.raises(ParameterError, match="speed_interface must be enabled with loop 'pid' or 'pi'"):
+    with pytest.raises(ParameterError, match="speed_interface must be enabled with loop 'pid', 'pi' or 'lag'"):
         EmulatedPlant(dataclasses.replace(DriveConfig().plant_model(), speed_interface=dataclasses.replace(
-            DriveConfig().plant_model().speed_interface, loop="lag")))
+            DriveConfig().plant_model().speed_interface, enabled=False)))

@@ -68,6 +68,9 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("value ")) from None
 
 
+_LEAD_HELP = ("on a speed scenario, the lead of the set-points: an identification file (ismc identify --out) "
+              "or seconds in [0, 2] (default: the firmware's ramp lag, 0.112 s on koala-speed)")
+
 #: Help of `ismc batch` options that `batch_cli.configure_parser` leaves without one.
 _BATCH_HELP = {"--controller": "outer law: the paper's PID, or the ISMC built on it"}
 
@@ -112,6 +115,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="seed of the sensor noise and disturbances (default: %(default)s)")
     sim.add_argument("--out", default=None, metavar="DIR",
                      help="write arrays.npz and config.json here (draw them with `ismc plot DIR`)")
+    sim.add_argument("--speed-lead", default=None, metavar="FILE|S", help=_LEAD_HELP)
     sim.set_defaults(parser=sim)
 
     rep = sub.add_parser("reproduce", help="the paper's experiment: figures, metrics.json, report.html",
@@ -137,7 +141,33 @@ def _parser() -> argparse.ArgumentParser:
                      help="processes the --plant mujoco runs are spread over (default: %(default)s)")
     rep.add_argument("--no-progress", action="store_true",
                      help="no progress lines on stderr (one per step by default)")
+    rep.add_argument("--speed-lead", default=None, metavar="FILE|S", help=_LEAD_HELP)
     rep.set_defaults(parser=rep)
+
+    idf = sub.add_parser("identify", help="measure a speed robot's ramp lag, the speed path's lead",
+                         description="Send speed set-point ramps (both wheels alike, then opposite) to a "
+                                     "simulated robot (--plant) or a Koala on a serial port (--port), read "
+                                     "its counters, and fit the ramp lag T the host's set-points must lead "
+                                     "by (docs/identify.md). --out stores it for --speed-lead FILE.")
+    where = idf.add_mutually_exclusive_group(required=True)
+    where.add_argument("--plant", choices=tuple(SCENARIOS), metavar="SCENARIO",
+                       help="a simulated robot: a scenario with a speed interface (koala-speed)")
+    where.add_argument("--port", metavar="PATH", help="a Koala or its emulator: serial device, pty path or socket://")
+    idf.add_argument("--speed-interface", action="append", default=[], metavar="FIELD=VALUE",
+                     help="--plant: change a field of the scenario's on-board loop (SpeedInterface: loop=lag, "
+                          "lag_time=0.03, fw_ki=1200, ...); repeatable")
+    idf.add_argument("--baud", type=int, default=38400, metavar="N",
+                     help="--port: the line's baud rate (default: %(default)s)")
+    idf.add_argument("--accel", type=float, default=None, metavar="M/S2",
+                     help="ramp slope of rim speed [m/s^2] (default: 0.3)")
+    idf.add_argument("--peak", type=float, default=None, metavar="M/S",
+                     help="top of the ramps [m/s], below the speed limit (default: 0.34)")
+    idf.add_argument("--settle", type=float, default=None, metavar="S",
+                     help="start of each ramp left out of the fit [s] (default: 0.4)")
+    idf.add_argument("--period", type=float, default=None, metavar="S",
+                     help="set-point and counter period [s] (default: 0.02)")
+    idf.add_argument("--out", default=None, metavar="FILE", help="store the result here (.toml or .json)")
+    idf.set_defaults(parser=idf)
 
     pre = sub.add_parser("precompile", help="compile the standard kernels ahead, in parallel",
                          description="Compile ahead the kernels the commands and the tests use (every "
@@ -282,7 +312,7 @@ def _simulate(args, ap) -> int:
         if args.out is not None:
             check_output_dir("--out", args.out)
         cfg = paper_experiment(args.controller, args.scenario, reference=reference, ts=args.ts,
-                               t_end=args.t_end, seed=args.seed)
+                               t_end=args.t_end, seed=args.seed, speed_lead=speed_lead(args.speed_lead))
         cfg = cfg.replace(transient_s=window(args.transient, cfg.end_time))
         if args.plant == "mujoco":  # as `ismc reproduce --plant mujoco` runs it
             from ismc.plants.mujoco_koala import prepare, simulate_mujoco
@@ -299,7 +329,7 @@ def _simulate(args, ap) -> int:
             lat = SCENARIOS[args.scenario]().link.command_latency
             ap.error(f"--ts {args.ts:g} s must be longer than --scenario {args.scenario}'s command latency "
                      f"{lat:g} s (a command acts within its own sample); give a longer --ts or --scenario ideal")
-        ap.error(as_flags(str(exc), ("t_end", "ts", "seed")))
+        ap.error(as_flags(str(exc), ("t_end", "ts", "seed", "speed_lead")))
     m = compute_metrics(result)
     on = " on the MuJoCo plant" if args.plant == "mujoco" else ""
     print(f"{args.controller} on {args.reference}, scenario {args.scenario}{on}, "
@@ -310,6 +340,100 @@ def _simulate(args, ap) -> int:
         path = save_result(result, args.out)
         print(f"wrote {path}")
     return 0 if result.status == "ok" else 1
+
+
+def speed_lead(text):
+    """`--speed-lead FILE|SECONDS` as seconds (None stays None), or a one-line ParameterError
+    that names the flag."""
+    if text is None:
+        return None
+    from ismc.control.identify import lead_seconds
+    try:
+        return lead_seconds(text)
+    except ParameterError as exc:
+        msg = str(exc)
+        raise ParameterError(msg.replace("speed_lead", "--speed-lead", 1) if msg.startswith("speed_lead")
+                             else f"--speed-lead {msg}") from None
+
+
+def _identify(args) -> int:
+    import dataclasses
+
+    from ismc.control import identify as I
+    from ismc.errors import as_flags
+
+    robot = None
+    try:
+        given = {k: getattr(args, k) for k in ("accel", "peak", "settle", "period") if getattr(args, k) is not None}
+        try:
+            settings = I.RampSettings(**given)
+        except ParameterError as exc:
+            raise ParameterError(as_flags(str(exc).removeprefix("RampSettings."), tuple(given))) from None
+        if args.out is not None:
+            I._check_suffix("--out", args.out)
+            check_output_dir("--out", os.path.dirname(os.path.abspath(args.out)))
+        if args.plant is not None:
+            from ismc.experiments.scenarios import SCENARIOS
+            plant = SCENARIOS[args.plant]()
+            if not plant.speed_interface.enabled:
+                speed = [n for n, f in SCENARIOS.items() if f().speed_interface.enabled]
+                raise ParameterError(f"--plant {args.plant} takes torques: identification needs a scenario with a "
+                                     f"speed interface ({', '.join(speed)})")
+            changes = _field_values("--speed-interface", args.speed_interface)
+            if changes:
+                try:
+                    si = dataclasses.replace(plant.speed_interface, **changes)
+                except (ParameterError, TypeError) as exc:
+                    raise ParameterError(f"--speed-interface: {' '.join(str(exc).split())}") from None
+                plant = dataclasses.replace(plant, speed_interface=si)
+            robot = I.SimulatedRobot(plant)
+            source = f"plant {args.plant}" + "".join(f" {t}" for t in args.speed_interface)
+        else:
+            if args.speed_interface:
+                raise ParameterError("--speed-interface changes a simulated robot (--plant); a robot on --port "
+                                     "has its own loop")
+            from ismc.hardware import protocol as P
+            P.check_baud(args.baud)
+            robot = I.PortRobot(args.port, baud=args.baud)
+            source = f"port {args.port}"
+        try:
+            settings.check(robot.speed_limit)
+        except ParameterError as exc:
+            raise ParameterError(as_flags(str(exc).removeprefix("RampSettings."), ("accel", "peak", "settle",
+                                                                                   "period"))) from None
+        ident = I.identify(robot, settings, source=source)
+    except ParameterError as exc:
+        args.parser.error(str(exc))
+    except OSError as exc:
+        args.parser.error(f"cannot identify: {exc.strerror or exc}")
+    finally:
+        if robot is not None:
+            robot.close()
+    segs = " / ".join("-" if v != v else f"{v:.4f}" for v in ident.segment_lags)
+    print(f"ramp lag T = {ident.ramp_lag:.4f} s on {source} (ramps alike up / down, opposite up / down: "
+          f"{segs} s; residual {1000 * ident.residual:.2f} mm/s over {ident.samples} intervals)")
+    if args.out is not None:
+        path = ident.save(args.out)
+        print(f"wrote {path}: give it to --speed-lead (ismc simulate, reproduce) or speed_path(lead=...)")
+    return 0
+
+
+def _field_values(flag: str, items) -> dict:
+    """FIELD=VALUE strings -> {field: int | float | str}."""
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ParameterError(f"{flag} must be FIELD=VALUE, got {item!r}")
+        value = text.strip()
+        for cast in (int, float):
+            try:
+                value = cast(value)
+                break
+            except ValueError:
+                continue
+        out[name.strip()] = value
+    return out
 
 
 def window(transient, end_time: float) -> float:
@@ -533,9 +657,11 @@ def _dispatch(argv) -> int:
         try:
             check_output_dir("--out", args.out)
             from ismc.experiments.reproduce import configs
-            configs(args.scenario, t_end=args.t_end, transient_s=args.transient)  # refusals before any work
+            lead = speed_lead(args.speed_lead)
+            configs(args.scenario, t_end=args.t_end, transient_s=args.transient,
+                    speed_lead=lead)  # refusals before any work
             reproduce(args.out, scenario=args.scenario, echo=print, plant=args.plant,
-                      t_end=args.t_end, transient_s=args.transient,
+                      t_end=args.t_end, transient_s=args.transient, speed_lead=lead,
                       torque_limit=args.torque_limit, workers=args.workers,
                       progress=None if args.no_progress else _progress, command=command)
         except ParameterError as exc:
@@ -543,6 +669,8 @@ def _dispatch(argv) -> int:
         return 0
     if args.command == "plot":
         return _plot(args)
+    if args.command == "identify":
+        return _identify(args)
     if args.command == "run":
         return _run(args, argv)
     if args.command == "tune":

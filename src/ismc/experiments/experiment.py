@@ -51,6 +51,7 @@ leading underscore keeps Parquet readers from taking it for data, as ``_campaign
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,10 +80,14 @@ _TOP_KEYS = ("kind", "out", "start", "config", "campaign", "reproduce", "compare
 
 @params
 class Start:
-    """Where [config] starts: `paper_experiment(controller, scenario)`."""
+    """Where [config] starts: `paper_experiment(controller, scenario, speed_lead=...)`;
+    speed_lead (speed scenarios): the set-points' lead, seconds or an identification file
+    (`ismc identify --out`, a path relative to the working directory); the resolved
+    experiment keeps the seconds."""
 
     scenario: str = "koala-lab"
     controller: str = "ismc"
+    speed_lead: float | str | None = None
 
     def __post_init__(self):
         from ismc.experiments.scenarios import SCENARIOS
@@ -254,7 +259,17 @@ def resolve(data: Mapping, *, out: str | None = None) -> Experiment:
     exp = {"kind": kind, "out": out}
     if "start" in _KINDS[kind]:
         start = build(Start, _table(data, "start"), path=("start",), complete=False)
-        base = paper_experiment(start.controller, start.scenario)
+        if start.speed_lead is not None:
+            from ismc.control.identify import lead_seconds
+            try:
+                start = dataclasses.replace(start, speed_lead=lead_seconds(start.speed_lead))
+                base = paper_experiment(start.controller, start.scenario, speed_lead=start.speed_lead)
+            except ParameterError as exc:
+                msg = str(exc).removeprefix("speed_lead ")
+                raise ParameterError(f"start.speed_lead {msg}" if msg != str(exc) else f"start.speed_lead: {msg}",
+                                     path=("start", "speed_lead")) from None
+        else:
+            base = paper_experiment(start.controller, start.scenario)
         merged = _merge(to_data(base, json=False), _table(data, "config"))
         config = SimulationConfig.from_dict(merged, path=("config",))
         config = _window(config, _table(data, "config"))

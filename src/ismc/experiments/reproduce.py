@@ -49,27 +49,28 @@ INCOMPLETE_FILE = "INCOMPLETE"
 
 
 def configs(scenario: str, *, t_end: float | None = None, transient_s: float | None = None,
-            torque_limit: str = "traction") -> dict:
+            torque_limit: str = "traction", speed_lead=None) -> dict:
     """The three runs of the reproduction; ismc_sign is the ISMC with the paper's sign().
 
     t_end [s] shortens the runs (default: the paper's 80 s) and transient_s [s] moves the start
     of the after-transient window (default: 40 s, or half a run of up to 40 s,
     `ismc.simulation.metrics.default_transient`), e.g. for a quick look at a 10-s run; a
-    window that would hold no sample (transient_s >= t_end) is refused."""
+    window that would hold no sample (transient_s >= t_end) is refused. speed_lead: the
+    identified lead of a speed scenario's set-points (`speed_path`; None: the firmware's)."""
     from ismc.simulation.metrics import check_window, default_transient
 
     changes = {}
     if t_end is not None:
         changes["t_end"] = t_end
-    end = paper_experiment("pid", scenario, torque_limit, **changes).end_time  # checks t_end
+    end = paper_experiment("pid", scenario, torque_limit, speed_lead=speed_lead, **changes).end_time  # checks t_end
     try:
         changes["transient_s"] = (default_transient(end) if transient_s is None
                                   else check_window(transient_s, end))
     except ParameterError as exc:  # the path lets an experiment file point at the key's line
         raise ParameterError(str(exc), path=("transient_s",)) from None
-    return {"pid": paper_experiment("pid", scenario, torque_limit, **changes),
-            "ismc": paper_experiment("ismc", scenario, torque_limit, **changes),
-            "ismc_sign": paper_experiment("ismc-sign", scenario, torque_limit, **changes)}
+    return {"pid": paper_experiment("pid", scenario, torque_limit, speed_lead=speed_lead, **changes),
+            "ismc": paper_experiment("ismc", scenario, torque_limit, speed_lead=speed_lead, **changes),
+            "ismc_sign": paper_experiment("ismc-sign", scenario, torque_limit, speed_lead=speed_lead, **changes)}
 
 
 def sliding_regained(result) -> tuple[float, float]:
@@ -146,7 +147,7 @@ def narrative(metrics: dict, scenario: str, ismc_result=None) -> str:
 def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=print, progress=None,
               t_end: float | None = None, transient_s: float | None = None,
               command: str | None = None, plant: str = "analytic", torque_limit: str = "traction",
-              workers: int = 2) -> dict:
+              workers: int = 2, speed_lead=None) -> dict:
     """Run, store, plot and report. Returns the metrics dict written to metrics.json.
 
     Parameters
@@ -173,6 +174,9 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     workers : int
         Processes the MuJoCo runs are spread over (default 2; the analytic runs are compiled and
         run in this process).
+    speed_lead : float, Identification or path, optional
+        On a speed scenario, the set-points' lead (`ismc.control.identify`; default: the
+        firmware's ramp lag, `speed_path`).
     """
     from ismc.io.store import load_result, save_result, write_bytes_atomic, write_json_atomic
     from ismc.report.figures import paper_figures, save_figures
@@ -185,8 +189,8 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     check_int_range("workers", workers, 1, 256)
     out = Path(out_dir)
     t0 = time.perf_counter()
-    cfgs = configs(scenario, t_end=t_end, transient_s=transient_s,
-                   torque_limit=torque_limit)  # checks t_end before any work
+    cfgs = configs(scenario, t_end=t_end, transient_s=transient_s, torque_limit=torque_limit,
+                   speed_lead=speed_lead)  # checks t_end before any work
     if plant == "mujoco":
         from ismc.plants.mujoco_koala import prepare, simulate_mujoco, simulate_mujoco_batch
         cfgs = {n: prepare(c, torque_limit) for n, c in cfgs.items()}
@@ -249,7 +253,7 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
     if speed_path:  # the side-by-side: the torque path and the speed path's variants
         say(f"[{steps - 1}/{steps}] torque path and speed variants: simulating ...")
         t_run = time.perf_counter()
-        metrics["paths"] = compare_paths(scenario, t_end=t_end, transient_s=transient_s)
+        metrics["paths"] = compare_paths(scenario, t_end=t_end, transient_s=transient_s, speed_lead=speed_lead)
         side = paths_table(metrics["paths"], metrics["pid"]["transient_s"])
         say(f"[{steps - 1}/{steps}] torque path and speed variants: done in {time.perf_counter() - t_run:.2f} s")
     say(f"[{steps}/{steps}] figures and report: drawing ...")
@@ -312,7 +316,8 @@ def summary_table(metrics: dict, scenario: str) -> str:
 VELOCITY_LAWS = {"pid": "velocity-pi", "ismc": "velocity-ismc"}
 
 
-def compare_paths(scenario: str, *, t_end: float | None = None, transient_s: float | None = None) -> dict:
+def compare_paths(scenario: str, *, t_end: float | None = None, transient_s: float | None = None,
+                  speed_lead=None) -> dict:
     """The paper's two laws on the torque path (koala-lab: torques through eq. 4) and on the
     speed path of `scenario` three ways: the paper's plain integration of the
     pseudo-acceleration into set-points, koala-speed's rule (from the measured velocity, led by
@@ -329,7 +334,7 @@ def compare_paths(scenario: str, *, t_end: float | None = None, transient_s: flo
     variants = {}
     for law in ("pid", "ismc"):
         variants[("torque path (koala-lab)", law)] = paper_experiment(law, "koala-lab", **changes)
-        speed = paper_experiment(law, scenario, **changes)
+        speed = paper_experiment(law, scenario, speed_lead=speed_lead, **changes)
         plain = dataclasses.replace(speed.controller, speed_anchor=0.0, speed_lead=0.0)
         variants[("speed path, plain integration", law)] = speed.replace(controller=plain)
         variants[(f"speed path ({scenario})", law)] = speed
@@ -337,10 +342,10 @@ def compare_paths(scenario: str, *, t_end: float | None = None, transient_s: flo
         fine_plant = dataclasses.replace(speed.plant, speed_interface=dataclasses.replace(
             si, unit=si.unit / 45, max_units=si.max_units * 45))
         variants[(f"speed path ({scenario}), 0.1 mm/s unit", law)] = speed.replace(
-            plant=fine_plant, controller=speed_path(speed.controller, fine_plant))
+            plant=fine_plant, controller=speed_path(speed.controller, fine_plant, lead=speed_lead))
     for law, vel in VELOCITY_LAWS.items():
         variants[(f"speed path ({scenario}), velocity-level PI / ISMC", law)] = paper_experiment(
-            vel, scenario, **changes)
+            vel, scenario, speed_lead=speed_lead, **changes)
     keys = list(variants)
     res = simulate_batch([variants[k] for k in keys])
     out: dict = {}

@@ -123,10 +123,12 @@ def paper_law(name: str, ts: float = TS):
     return registry.default_law(name)
 
 
-def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str = "traction") -> Controller:
+def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str = "traction", *,
+                     speed_lead=None) -> Controller:
     """The law `name` (see `paper_law`) on the nominal model, L = 0.1 m, the scenario's driver
     limit; with torque_limit = "traction" (default) also the traction limit of the scenario's
-    floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone."""
+    floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone.
+    speed_lead: on a speed scenario, the lead of `speed_path` (None: the firmware's)."""
     commands = registry.commands(name)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("torque_limit", torque_limit, TORQUE_LIMITS)
@@ -140,17 +142,28 @@ def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str =
     ctrl = Controller(law=law, nominal=NOMINAL, lookahead=LOOKAHEAD, torque_limit=TORQUE_LIMIT[scenario],
                       command="speed" if speed else "torque", traction_mu=mu, driven_share=MIDDLE_SHARE)
     if speed:
-        ctrl = speed_path(ctrl, plant)
+        ctrl = speed_path(ctrl, plant, lead=speed_lead)
+    elif speed_lead is not None:
+        raise ParameterError(f"speed_lead is the lead of a speed robot's set-points; scenario {scenario!r} "
+                             "takes torques (give a speed scenario: koala-speed)")
     return ctrl
 
 
-def speed_path(ctrl: Controller, plant: Plant) -> Controller:
+def speed_path(ctrl: Controller, plant: Plant, *, lead=None) -> Controller:
     """`ctrl` made into the host side of a speed robot (docs/koala-lab.md, "The speed path"):
     set-points bounded by what the interface can express, integrated from the measured
-    velocity (anchor 1) and led by the on-board loop's ramp lag, computed from the firmware's
-    gains and the motor constants (`SpeedInterface.ramp_lag`) - the host set those gains itself
-    (command A) and the motor's stall torque and no-load speed are data-sheet values."""
+    velocity (anchor 1) and led by the on-board loop's ramp lag.
+
+    lead: the ramp lag [s] identified on the robot (`ismc.control.identify`: a number of
+    seconds, an `Identification`, or the path of its file); None (default): computed from the
+    firmware's gains and the motor constants (`SpeedInterface.ramp_lag`, 0.112 s on
+    koala-speed) - the host set those gains itself (command A) and the motor's stall torque and
+    no-load speed are data-sheet values - or 0 for an on-board loop of another kind."""
     si = plant.speed_interface
+    if lead is not None:
+        from ismc.control.identify import lead_seconds
+        return dataclasses.replace(ctrl, command="speed", speed_limit=si.speed_limit, speed_lead=lead_seconds(lead),
+                                   speed_anchor=1.0)
     lead = 0.0
     if si.loop == "pid":
         pulse_rate = 2 * math.pi * plant.robot.wheel_radius_right / plant.sensors.encoder_ppr / si.loop_period
@@ -160,11 +173,12 @@ def speed_path(ctrl: Controller, plant: Plant) -> Controller:
                                speed_anchor=1.0)
 
 
-def paper_experiment(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
-                     **changes) -> SimulationConfig:
+def paper_experiment(name: str, scenario: str = "koala-lab", torque_limit: str = "traction", *,
+                     speed_lead=None, **changes) -> SimulationConfig:
     """Eq. (30) eight, q(0) = (0, 0, 0), Ts = 0.05 s, 80 s, on `scenario`, controller `name`
-    (torque_limit: see `paper_controller`)."""
+    (torque_limit, speed_lead: see `paper_controller`)."""
     check_choice("scenario", scenario, tuple(SCENARIOS))
-    cfg = SimulationConfig(plant=SCENARIOS[scenario](), controller=paper_controller(name, scenario, torque_limit),
+    ctrl = paper_controller(name, scenario, torque_limit, speed_lead=speed_lead)
+    cfg = SimulationConfig(plant=SCENARIOS[scenario](), controller=ctrl,
                            reference=FigureEight(), ts=TS, t_end=80.0, initial_pose=(0.0, 0.0, 0.0))
     return cfg.replace(**changes) if changes else cfg

@@ -74,6 +74,9 @@ def register(sub, positive_float) -> None:
                      help="stop when the battery reads below V [V] (default 10; 0: do not read it)")
     drv.add_argument("--sensor-every", type=int, default=4, metavar="K",
                      help="read the proximity sensors and battery every K samples (default 4)")
+    drv.add_argument("--speed-lead", default=None, metavar="FILE|S",
+                     help="the set-points' lead: an identification of this robot (ismc identify --port "
+                          "--out FILE) or seconds in [0, 2] (default: the firmware's ramp lag, 0.112 s)")
     drv.set_defaults(parser=drv)
 
 
@@ -122,6 +125,11 @@ def _emulator(args) -> int:
     return 0
 
 
+def _speed_lead(text):
+    from ismc.cli import speed_lead
+    return speed_lead(text)
+
+
 def _drive(args) -> int:
     from ismc.hardware.drive import DriveConfig, Terminated, run_drive, save_drive
     from ismc.references.trajectories import REFERENCES
@@ -149,7 +157,8 @@ def _drive(args) -> int:
         cfg = DriveConfig(controller=args.controller, reference=reference, t_end=t_end,
                           max_error=args.max_error, miss_budget=args.miss_budget,
                           keep_gains=args.keep_gains, stop_proximity=args.stop_proximity or None,
-                          min_battery=args.min_battery or None, sensor_every=args.sensor_every)
+                          min_battery=args.min_battery or None, sensor_every=args.sensor_every,
+                          speed_lead=_speed_lead(args.speed_lead))
         if args.out is not None:
             from ismc.resources import check_free_space, check_output_dir
             from ismc.simulation.layout import N_REC

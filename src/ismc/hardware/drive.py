@@ -87,6 +87,7 @@ class DriveConfig:
     stop_proximity: int | None = None   # stop when a proximity reading is >= this (1..1023); None: not read
     min_battery: float | None = None    # [V] stop when the battery reads below this; None: not read
     sensor_every: int = 4               # read the sensors every this many samples
+    speed_lead: float | None = None     # [s] the set-points' lead (ismc identify); None: the firmware's
 
     def __post_init__(self):
         if not isinstance(self.reference, Reference):
@@ -102,6 +103,9 @@ class DriveConfig:
             if v > 30.0:
                 raise ParameterError(f"min_battery must be in (0, 30] V, got {v:g}")
         check_int_range("sensor_every", self.sensor_every, 1, 10**6)
+        if self.speed_lead is not None:
+            from ismc.control.identify import lead_seconds
+            lead_seconds(self.speed_lead)
         self.simulation_config()  # checks controller, ts and t_end (a whole number of samples)
 
     @property
@@ -111,9 +115,10 @@ class DriveConfig:
 
     def controller_config(self) -> Controller:
         """The paper's controller on koala-speed's host side (set-points from the measured
-        velocity led by the firmware loop's ramp lag), bounded by what D can express."""
+        velocity led by the firmware loop's ramp lag, or by speed_lead when given: an
+        identification of this robot, `ismc.control.identify`), bounded by what D can express."""
         from ismc.experiments.scenarios import paper_controller
-        return dataclasses.replace(paper_controller(self.controller, "koala-speed"),
+        return dataclasses.replace(paper_controller(self.controller, "koala-speed", speed_lead=self.speed_lead),
                                    speed_limit=P.MAX_UNITS * P.SPEED_UNIT)
 
     def plant_model(self) -> Plant:

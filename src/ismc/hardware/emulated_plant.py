@@ -11,7 +11,9 @@ plant; "pi": a PI in SI units sets the torque command, clipped at the actuator's
 with the integrator held (anti-windup). In between, the plant (torque
 lag, motor envelope, friction, rigid body) is integrated by RK4 with substeps of at most the
 plant's step bound (`ismc.simulation.timing.plant_max_step`), cut short at the end of an
-`advance` interval.
+`advance` interval. "lag" (an idealized loop, `SpeedInterface`): the set-point taken at each
+tick is the rim speeds the plant's first-order lag follows (a loop of known ramp lag, lag_time,
+plus the tick's sampling: for identification tests, `ismc.control.identify`).
 
 Every import of the simulation kernel is in this file, so the kernel can be replaced beneath it.
 Its public interface is exactly `reset`, `set_speed_command`, `set_speed_gains`,
@@ -56,7 +58,7 @@ class EmulatedPlant:
     ----------
     plant_config : Plant, optional
         The plant; default koala-speed. Its speed interface must be enabled with loop "pid"
-        or "pi" (a sampled on-board loop) and its encoders on (encoder_ppr > 0). Sensor noise and delays are not used: the
+        or "pi" (a sampled on-board loop), or "lag" (sampled every loop_period), and its encoders on (encoder_ppr > 0). Sensor noise and delays are not used: the
         emulator reports raw counters, and the link's own delays are the emulator's.
     """
 
@@ -65,8 +67,8 @@ class EmulatedPlant:
         if not isinstance(plant, Plant):
             raise ParameterError(f"plant_config must be a Plant, got {type(plant).__name__}")
         si = plant.speed_interface
-        if not si.ticks_on_board:
-            raise ParameterError("plant_config.speed_interface must be enabled with loop 'pid' or 'pi' "
+        if not si.enabled:
+            raise ParameterError("plant_config.speed_interface must be enabled with loop 'pid', 'pi' or 'lag' "
                                  f"(the Koala's on-board speed loop), got enabled={si.enabled}, loop={si.loop!r}")
         if plant.sensors.encoder_ppr <= 0:
             raise ParameterError("plant_config.sensors.encoder_ppr must be > 0 (the counters are "
@@ -192,7 +194,9 @@ class EmulatedPlant:
         si = pl.speed_interface
         u = []
         for i, radius in enumerate((rr, rl)):
-            if si.loop == "pid" and self._pwm is not None:  # open loop: the duty as set
+            if si.loop == "lag":  # the rim speeds follow the set-point taken at this tick
+                u.append(target[i])
+            elif si.loop == "pid" and self._pwm is not None:  # open loop: the duty as set
                 u.append(float(self._pwm[1 - i]))
             elif si.loop == "pid":  # error in pulses per tick, duty out (as the kernel's loop)
                 rate = TWO_PI * radius / self._ppr / self._tick
@@ -206,7 +210,7 @@ class EmulatedPlant:
                                              pl.actuator.torque_limit, self._tick)
                 u.append(tq)
         self._u = (u[0], u[1])
-        if not pl.actuator.has_lag:
+        if not pl.actuator.has_lag and si.loop != "lag":
             if si.loop == "pid":
                 half = 0.5 * pl.robot.axle_length
                 pd = ((x[L.X_V] + half * x[L.X_W]) / rr, (x[L.X_V] - half * x[L.X_W]) / rl)
