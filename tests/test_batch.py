@@ -236,7 +236,7 @@ def test_every_parameter_can_be_varied_and_read_back():
         assert parameter_value(cfg, name) == new, name
         assert (cfg.plant == base.plant) != (PARAMETERS[name].target in
                                              ("robot", "friction", "actuator", "sensors", "link",
-                                              "disturbance")), name
+                                              "disturbance", "traction")), name
         assert cfg.controller.nominal == base.controller.nominal, name
     assert ParameterSpace({"mass": (3, 4)}).ranges == {"mass": (3.0, 4.0)}
 
