@@ -21,10 +21,13 @@ from ismc.simulation.step import StepController
 
 TS = 0.05
 LIMIT = 0.3
-ON = TractionControl(mode="on")
+ON = TractionControl(mode="on", start=1.0)  # the detection and the cut alone, from the driver's limit
 
 
 def stepper(mode="on", law="pid", **tc):
+    """A stepper whose traction control starts at the driver's limit (start=1, unless given), so
+    a test sees the detection and the cut on their own; the soft start has its own test."""
+    tc = {"start": 1.0, **tc}
     ctrl = make_controller(law, torque_limit=LIMIT, traction_control=TractionControl(mode=mode, **tc))
     return StepController(ctrl, FigureEight(), ts=TS)
 
@@ -114,7 +117,7 @@ def test_torque_cut_to_the_learned_limit_both_wheels_alike():
 
 
 def test_the_cut_holds_the_integral_as_saturation_does():
-    step, off = stepper(cut=0.05), stepper("off", cut=0.05)
+    step, off = stepper(cut=0.05, floor=0.01), stepper("off", cut=0.05, floor=0.01)
     _, _, _, state0, state1, _, info1 = first_two(step, 3.0)
     assert info1["saturated"] and state1.law == state0.law  # held through the cut sample
     # a sample the law barely pushes in: unsaturated without the cut, cut with it
@@ -129,6 +132,56 @@ def test_the_cut_holds_the_integral_as_saturation_does():
     assert c_on[0] / c_on[1] == pytest.approx(c_off[0] / c_off[1], rel=1e-12)
     assert s_off.law != state1.law          # the free law integrates the error
     assert s_on.law == state1.law           # the cut law holds its integral (anti-windup)
+
+
+def test_soft_start_the_limit_starts_low_and_rises_back():
+    step = StepController(make_controller("pid", torque_limit=LIMIT,
+                                          traction_control=TractionControl(mode="on")), FigureEight(), ts=TS)
+    start = TractionControl().start * LIMIT
+    m = (0.0, 0.0, 0.0, 0.0, 0.0)
+    state = step.init(0.0, m)
+    limits, peaks = [], []
+    for k in range(300):
+        cmd, state, info = step.update(k * TS, m, state)
+        limits.append(info["traction_limit"])
+        peaks.append(max(abs(cmd)))
+        assert not info["slip"].any()
+        dv, dw = rolling(step.controller, *cmd)
+        m = advance(m, 0.5 * dv * TS, 0.5 * dw * TS)  # a robot that rolls, slower than the model
+    rise = TS / TractionControl().recovery
+    assert limits[0] == pytest.approx(start + rise * (LIMIT - start), rel=1e-12)
+    assert all(p <= lim + 1e-15 for p, lim in zip(peaks, limits))       # the commands keep within it
+    assert all(b >= a for a, b in zip(limits, limits[1:])) and limits[-1] == LIMIT
+    # a law that starts saturated is held at the start's limit, not the driver's
+    assert peaks[0] == pytest.approx(limits[0])
+
+
+def test_identified_rolling_response_flags_a_spin_a_heavy_robot_does_not():
+    """After the start's rolling samples identify the robot's own response (here a robot that
+    accelerates at 0.6 times the nominal model, a heavy one), a rim that outruns *that* by more
+    than id_margin is a slip even though it is well within the nominal model's bound."""
+    step = StepController(make_controller("pid", torque_limit=LIMIT,
+                                          traction_control=TractionControl(mode="on")), FigureEight(), ts=TS)
+    m = (0.0, 0.0, 0.0, 0.0, 0.0)
+    state = step.init(0.0, m)
+    cmds = []
+    for k in range(12):
+        cmd, state, info = step.update(k * TS, m, state)
+        cmds.append(cmd)
+        assert not info["slip"].any()
+        prev = cmds[-2] if len(cmds) > 1 else cmd
+        dv, dw = rolling(step.controller, *(0.5 * (cmd + prev)))
+        m = advance(m, 0.6 * dv * TS, 0.6 * dw * TS)
+    # the next sample: the rims at 1.3 times the nominal rate, twice the identified one
+    cmd, state2, info = step.update(12 * TS, m, state)
+    dv, dw = rolling(step.controller, *(0.5 * (cmd + cmds[-1])))
+    spun = advance(m, 1.3 * dv * TS, 1.3 * dw * TS)
+    _, _, info = step.update(13 * TS, spun, state2)
+    assert info["slip"].any() and info["bridged"]
+    assert info["traction_limit"] < cmd.max()
+    # the same rims under the nominal model's bound alone (no identification yet) are legal
+    fresh_step = stepper()
+    assert not first_two(fresh_step, 1.3)[-1]["slip"].any()
 
 
 def test_bridged_odometry_dead_reckons_then_moves_the_encoder_pose_rigidly():
@@ -172,6 +225,7 @@ def test_simulated_runs_off_equal_before_and_on_equal_off_where_nothing_slips():
     from ismc.simulation.simulate import simulate
     from ismc.simulation import layout as L
     base = paper_experiment("ismc", "koala-lab", t_end=8.0)
+    # without the soft start, on a plant that never slips: every bit as with traction control off
     on = base.replace(controller=dataclasses.replace(base.controller, traction_control=ON))
     a, b = simulate(base), simulate(on)
     assert np.nansum(b.record[:, L.R_SLIP:L.R_SLIP + 2]) == 0

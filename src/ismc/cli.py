@@ -125,9 +125,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
                      help="keep each wheel within the floor's grip as the controller models it, or "
                           "the driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
-    sim.add_argument("--traction-control", choices=("on", "off"), default="off",
+    sim.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
                      help="the controller's own slip detection, torque cut and bridged odometry "
-                          "(docs/traction.md) (default: %(default)s)")
+                          "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
+                          "--torque-limit driver (default: %(default)s)")
     sim.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of samples (default: the reference's length)")
     sim.add_argument("--transient", type=_positive_float, default=None, metavar="S",
@@ -157,9 +158,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
                      help="keep each wheel within the floor's grip as the controller models it, or "
                           "the driver's limit alone (default: %(default)s)")
-    rep.add_argument("--traction-control", choices=("on", "off"), default="off",
+    rep.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
                      help="the controllers' own slip detection, torque cut and bridged odometry "
-                          "(docs/traction.md) (default: %(default)s)")
+                          "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
+                          "--torque-limit driver (default: %(default)s)")
     rep.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="run length [s], a whole number of Ts (default: the paper's 80 s)")
     rep.add_argument("--transient", type=_positive_float, default=None, metavar="S",

@@ -51,9 +51,11 @@ class Controller:
     set-points are bounded by speed_limit alone: its robot's own speed loop sets the torques.)
 
     traction_control: what the controller does when it does not know the floor
-    (`ismc.control.traction_control`): slip detected from the encoders against the nominal
-    model, the torque cut below the level the slip began at, odometry bridged over the slip.
-    On torque robots, with ``TractionControl(mode="on")``; off by default (docs/traction.md)."""
+    (`ismc.control.traction_control`, docs/traction.md): a soft start whose torque limit is
+    learned, slip detected from the encoders against the robot's own identified rolling
+    response, the torque cut below the level a slip began at, odometry bridged over the slip.
+    Torque robots only. Mode "auto" (default): on unless traction_mu > 0 (the controller is
+    told the floor); "on" or "off" to force it."""
 
     law: Law = field(default_factory=lambda: registry.default_law("pid"))
     nominal: RobotParams = field(default_factory=RobotParams)

@@ -1,49 +1,53 @@
-"""Traction control on the controller's side: slip detected from the encoders, the torque cut
-back below the level the slip began at (a limit learned online), and odometry bridged over the
-samples a wheel slipped.
+"""Traction control on the controller's side: a soft start whose torque limit is learned, slip
+detected from the encoders against the robot's own rolling response, the torque cut back below
+the level a slip began at, and odometry bridged over the samples a wheel slipped.
 
 Everything here uses only what the robot's computer has: the measurement (x, y, theta, v,
 omega) that its encoder odometry reports, its own past commands, and its nominal model. It
-knows nothing of the floor.
+knows nothing of the floor. docs/traction.md has the measurements behind each choice.
+
+**The learned limit.** The torques keep within a limit (both wheels scaled by one factor, the
+command stage's own scaling, so the direction of the acceleration is kept; the command then
+counts as saturated, so every law holds or feeds its integral terms exactly as under
+saturation). It starts at `start` times the driver's limit and rises toward the driver's limit
+with time constant `recovery` [s] (exactly the driver's limit once within 0.1 %). At a
+detection it drops to `cut` times the torque the slip began at (the larger of the last two
+commands on the slipping wheel), never below `floor` times the driver's limit. A saturated
+start on a floor of little grip is where wheels spin; rising from a low limit, the demand
+meets the grip gradually, and by then the robot has shown how it rolls.
 
 **Detection.** The measured (v, omega) of sample k are encoder increments over the last
 sample, so the rims' speeds are w = v +- (D/2) omega and their mean accelerations
-a = (w_k - w_k-1) / Ts. A wheel that rolls cannot accelerate its rim faster than the torque
-drives the body: in the nominal rolling model with the drive train's inertia J at each wheel,
+a = (w_k - w_k-1) / Ts. In the nominal rolling model, with the drive train's inertia J at each
+wheel,
 
     (m + 2 J / R^2) v' = (tau_r + tau_l) / R,    (I + 2 J (D/2)^2 / R^2) omega' = (D/2) (tau_r - tau_l) / R,
 
-and the rim's rolling acceleration is a_roll = v' +- (D/2) omega'. The torque that acted over
-the last sample is one of the last two commands (the command latency and the motor's lag smear
-them), so the bound is the larger a_roll of the two, in the direction it drives. Wheel i is
-flagged slipping when its rim outruns that bound,
+the rim's rolling acceleration is a_roll = v' +- (D/2) omega' under the mean of the last two
+commands (the command latency and the motor's lag smear them). The robot's own response is
+identified online, per wheel, from the samples that rolled while the rim turned: a least-squares
+fit a = g a_roll + c in the direction of motion (g: how much faster or slower than the model
+this robot is, c: its friction), with exponential forgetting over `id_memory` [s]. Once
+`id_samples` samples are in the fit, a wheel pushing at the limit slips when its rim outruns its
+own rolling response,
 
-    s a_i > (1 + margin) s a_roll_i + a_q,      s = sign of the driving bound,
+    s a > pred + id_margin |pred| + a_q,     pred = g s a_roll + c,   s = sign of the rim speed.
 
-while the rim turns the way the torque drives (a braking wheel is not tested: friction the
-nominal model does not know decelerates a rolling robot too). a_q = 2 (2 pi R / ppr) / Ts^2 is
-two encoder counts of rim speed change in a sample (the measured speeds are count
-differences); `margin` is the nominal model's own uncertainty: a rolling robot lighter than the
-model, or with smaller wheels, accelerates faster than it predicts (1.0: up to twice; the
-robots ismc's campaigns draw are 0.7 to 1.4 times the nominal mass). Nothing of the floor
-enters the threshold.
-
-**Traction control.** At a detection the learned limit is set to `cut` times the torque the
-slip began at (the larger of the last two commands on the slipping wheel); both wheels are then
-scaled by one factor to keep within it (the command stage's own scaling, so the direction of
-the acceleration is kept), and the command counts as saturated, so the law holds or feeds its
-integral terms exactly as under saturation. Each sample without slip the limit rises back
-toward the driver's limit with time constant `recovery` [s]; within 0.1 % it returns to that limit exactly, so a
-run in which nothing slips gives the commands it gave without traction control, bit for bit.
+Before that (the first samples), the nominal model's bound is the test: a rim faster than
+(1 + margin) times the larger a_roll of the two commands, in the direction it drives; margin 1.0
+admits robots down to half the nominal mass. A fit outside any plausible robot (g outside
+[0.25, 4]) tests nothing. a_q = 2 (2 pi R / ppr) / Ts^2 is two encoder counts of rim speed
+change in a sample. A braking wheel is not tested: friction decelerates a rolling robot too.
+Nothing of the floor enters a threshold.
 
 **Bridged odometry.** While a wheel slips its encoder counts rim travel the body did not make.
-Over those samples the controller dead-reckons its pose from the wheel that grips (its encoder)
-and, for the slipping one, the nominal rolling model under the torque it applied (at most the
-learned limit): the rim speed of the last sample plus Ts times its rolling acceleration. After
-the slip, the encoder odometry goes on from the wrong pose by a rigid motion of the plane (an
-odometry integrates the same increments from any start), so the controller keeps that motion,
-(delta, t), and reports the measured pose moved by it: theta + delta, R(delta) (x, y) + t. While
-nothing has slipped the motion is the identity and the measurement passes unchanged.
+Over flagged samples the controller dead-reckons its pose from the gripping wheel's encoder
+and, for the slipping one, its rolling response (identified, else nominal) under the torque it
+applied, at most the learned limit. After the slip the encoder odometry goes on from the wrong
+pose by a rigid motion of the plane (an odometry integrates the same increments from any
+start), so the controller keeps that motion, (delta, t), and reports the measured pose moved by
+it: theta + delta, R(delta) (x, y) + t. While nothing has slipped the motion is the identity and
+the measurement passes unchanged.
 """
 from __future__ import annotations
 
@@ -62,47 +66,62 @@ Cut = Annotated[float, Field(gt=0, le=1), Allowed("in (0, 1]")]
 
 #: Width of the traction state carried in the controller's command state, in this order:
 #: previous rim speeds (2), the last two commands (4), the learned limit, the rigid motion
-#: (delta, tx, ty), the estimated pose (x, y, theta) and rim speeds (2) of the last sample, and
-#: whether the motion is not the identity.
-N_TRACTION = 16
+#: (delta, tx, ty), the estimated pose (x, y, theta) and rim speeds (2) of the last sample,
+#: whether the motion is not the identity, and the rolling identification's sums (2 x 5).
+N_TRACTION = 26
 _T_RIM, _T_CMD1, _T_CMD2, _T_LIMIT, _T_MOTION, _T_POSE, _T_EST_RIM, _T_MOVED = 0, 2, 4, 6, 7, 10, 13, 15
+#: the identification's sums per wheel (n, sum x, sum y, sum xx, sum xy), right then left
+_T_ID = 16
 #: Where the learned limit [N m] is in the traction state (inf for a controller without a torque limit).
 TRACTION_LIMIT = _T_LIMIT
 
 
 @params
 class TractionControl:
-    """Slip detection, traction control and bridged odometry (module docstring for the method).
+    """The learned limit, slip detection and bridged odometry (module docstring for the method).
 
-    mode: "off" (default: the commands and measurements pass unchanged) or "on" (docs/traction.md
-    says why it is not on by default: on the Koala the start's slip is not observable this way); wheel_inertia J [kg m^2]: one side's drive train seen at its wheel (rotor inertia
+    mode: "auto" (default: on unless the controller is told the floor, Controller.traction_mu >
+    0), "on", or "off" (the commands and measurements pass unchanged); wheel_inertia J [kg m^2]: one side's drive train seen at its wheel (rotor inertia
     times the gear ratio squared, plus the wheels; the Koala's is about 1e-3), part of the
     robot's nominal model, not of the floor; encoder_ppr [pulses per wheel turn]; margin [-]:
     how much faster than the nominal model a rolling robot may accelerate its rims; cut [-]: the
     learned limit as a fraction of the torque a slip began at; recovery [s]: the time constant
-    with which the limit rises back to the driver's limit."""
+    with which the limit rises to the driver's limit; start, floor [-]: the limit at t = 0 and
+    the least it is cut to, as fractions of the driver's limit; id_margin [-]: how much faster
+    than its identified rolling response a rim may accelerate; id_samples [-]: the rolling
+    samples the identification needs before it is used; id_memory [s]: its forgetting time."""
 
-    mode: Literal["on", "off"] = "off"
+    mode: Literal["auto", "on", "off"] = "auto"
     wheel_inertia: NonNegative = 1e-3      # J [kg m^2]
     encoder_ppr: Positive = 5850.0          # [pulses / turn]
     margin: NonNegative = 1.0               # [-]
     cut: Cut = 0.8                          # [-]
     recovery: Positive = 2.0                # [s]
+    start: Cut = 0.15                       # [-] of the driver's limit, the learned limit at t = 0
+    floor: Cut = 0.15                       # [-] of the driver's limit, the least the learned limit becomes
+    id_margin: NonNegative = 0.2            # [-]
+    id_samples: Positive = 5.0              # [-]
+    id_memory: Positive = 2.0               # [s]
 
-    @property
-    def enabled(self) -> bool:
-        return self.mode == "on"
+    def active(self, told: bool) -> bool:
+        """Does it act? "on": yes; "off": no; "auto": unless the controller is told the floor
+        (`told`: its traction_mu > 0, whose traction limit then keeps the torques within the grip)."""
+        return self.mode == "on" or (self.mode == "auto" and not told)
 
-    def record_fields(self, ts: float, wheel_radius: float) -> dict[str, float]:
-        """The controller record's tc_* fields for sample period ts [s] and nominal radius [m]."""
+    def record_fields(self, ts: float, wheel_radius: float, told: bool) -> dict[str, float]:
+        """The controller record's tc_* fields for sample period ts [s], nominal radius [m] and
+        whether the controller is told the floor (see `active`)."""
         quantum = 2.0 * (2.0 * math.pi * wheel_radius / self.encoder_ppr) / (ts * ts)
-        return {"tc_on": 1.0 if self.enabled else 0.0, "tc_inertia": self.wheel_inertia,
+        return {"tc_on": 1.0 if self.active(told) else 0.0, "tc_inertia": self.wheel_inertia,
                 "tc_margin": self.margin, "tc_quantum": quantum, "tc_cut": self.cut,
-                "tc_rise": min(1.0, ts / self.recovery)}
+                "tc_rise": min(1.0, ts / self.recovery), "tc_start": self.start, "tc_floor": self.floor,
+                "tc_id_margin": self.id_margin, "tc_id_samples": self.id_samples,
+                "tc_forget": math.exp(-ts / self.id_memory)}
 
 
 #: The controller record's traction-control fields, after the law's (`record_fields`).
-TC_FIELDS = ("tc_on", "tc_inertia", "tc_margin", "tc_quantum", "tc_cut", "tc_rise")
+TC_FIELDS = ("tc_on", "tc_inertia", "tc_margin", "tc_quantum", "tc_cut", "tc_rise", "tc_start", "tc_floor", "tc_id_margin",
+             "tc_id_samples", "tc_forget")
 
 
 @jitable
@@ -145,7 +164,43 @@ def traction_init(cp, m):
     half = 0.5 * cp.axle_length
     wr = m[3] + half * m[4]
     wl = m[3] - half * m[4]
-    return (wr, wl, 0.0, 0.0, 0.0, 0.0, cp.torque_limit, 0.0, 0.0, 0.0, m[0], m[1], m[2], wr, wl, 0.0)
+    limit = cp.torque_limit * cp.tc_start if cp.tc_on != 0.0 else cp.torque_limit
+    return (wr, wl, 0.0, 0.0, 0.0, 0.0, limit, 0.0, 0.0, 0.0, m[0], m[1], m[2], wr, wl, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@jitable
+def _fit(n, sx, sy, sxx, sxy):
+    """Least squares y = g x + c from the (forgetting) sums -> (g, c, usable)."""
+    det = n * sxx - sx * sx
+    if n < 2.0 or det <= 1e-9 * n * sxx:
+        return 1.0, 0.0, False
+    g = (n * sxy - sx * sy) / det
+    return g, (sy - g * sx) / n, 0.25 <= g <= 4.0
+
+
+@jitable
+def _wheel(cp, tc, i, a, w, a1, a2, limit):
+    """(slipping, direction s, identified (g, c, usable)) of wheel i (0 right, 1 left): its rim
+    acceleration a [m/s^2] and speed w [m/s] against the rolling accelerations a1, a2 of the
+    last two commands. With the robot's own rolling response identified (a = g a_roll + c, in
+    the direction of motion), a pushing wheel slips when it outruns that by id_margin; before,
+    the nominal model's bound with `margin`."""
+    k = _T_ID + 5 * i
+    g, c, usable = _fit(tc[k], tc[k + 1], tc[k + 2], tc[k + 3], tc[k + 4])
+    learning = tc[k] < cp.tc_id_samples
+    usable = usable and not learning
+    s = 1.0 if w >= 0.0 else -1.0
+    x = s * 0.5 * (a1 + a2)
+    pushing = max(abs(tc[_T_CMD1 + i]), abs(tc[_T_CMD2 + i])) >= 0.95 * limit  # at the limit
+    if usable:
+        pred = g * x + c
+        slipping = pushing and x > 0.0 and s * a > pred + cp.tc_id_margin * abs(pred) + cp.tc_quantum
+    elif learning:  # too few rolling samples yet: the nominal model's bound
+        slipping = _slipping(a, w, a1, a2, cp.tc_margin, cp.tc_quantum)
+    else:  # a fit outside any plausible robot: no test rather than a wrong one
+        slipping = False
+    return slipping, s, g, c, usable
 
 
 @jitable
@@ -165,30 +220,48 @@ def traction_observe(cp, tc, m):
     al = (wl - tc[_T_RIM + 1]) / ts
     a1r, a1l = rolling_accel(cp, tc[_T_CMD1], tc[_T_CMD1 + 1])
     a2r, a2l = rolling_accel(cp, tc[_T_CMD2], tc[_T_CMD2 + 1])
-    sr = _slipping(ar, wr, a1r, a2r, cp.tc_margin, cp.tc_quantum)
-    sl = _slipping(al, wl, a1l, a2l, cp.tc_margin, cp.tc_quantum)
     limit = tc[_T_LIMIT]
+    sr, s_r, g_r, c_r, ok_r = _wheel(cp, tc, 0, ar, wr, a1r, a2r, limit)
+    sl, s_l, g_l, c_l, ok_l = _wheel(cp, tc, 1, al, wl, a1l, a2l, limit)
     if sr or sl:
         onset = 0.0
         if sr:
             onset = max(abs(tc[_T_CMD1]), abs(tc[_T_CMD2]))
         if sl:
             onset = max(onset, abs(tc[_T_CMD1 + 1]), abs(tc[_T_CMD2 + 1]))
-        limit = min(limit, cp.tc_cut * onset)
+        # never below `floor`: the least the robot is assumed to push on any floor it drives on
+        limit = max(min(limit, cp.tc_cut * onset), cp.tc_floor * cp.torque_limit)
     elif limit < cp.torque_limit:  # rises back; exactly the driver's limit once within 0.1 % of it
         limit = limit + cp.tc_rise * (cp.torque_limit - limit) if np.isfinite(cp.torque_limit) else limit * (1.0 + cp.tc_rise)
         if limit >= cp.torque_limit * (1.0 - 1e-3):
             limit = cp.torque_limit
+    # the identification learns from the samples that rolled, while the rims turn
+    ids = tc[16:26]  # _T_ID: numba slices a tuple with literal bounds only
+    moving = 5.0 * cp.tc_quantum * ts  # [m/s], ten encoder counts of rim speed per sample
+    f = cp.tc_forget
+    if not (sr or sl):
+        xr = s_r * 0.5 * (a1r + a2r)
+        xl = s_l * 0.5 * (a1l + a2l)
+        if abs(wr) > moving and abs(xr) > 0.05:
+            ids = (f * ids[0] + 1.0, f * ids[1] + xr, f * ids[2] + s_r * ar, f * ids[3] + xr * xr,
+                   f * ids[4] + xr * s_r * ar) + ids[5:]
+        if abs(wl) > moving and abs(xl) > 0.05:
+            ids = ids[:5] + (f * ids[5] + 1.0, f * ids[6] + xl, f * ids[7] + s_l * al, f * ids[8] + xl * xl,
+                             f * ids[9] + xl * s_l * al)
     delta = tc[_T_MOTION]
     tx = tc[_T_MOTION + 1]
     ty = tc[_T_MOTION + 2]
     moved = tc[_T_MOVED]
     if sr or sl:
-        # dead-reckon from the gripping wheel's encoder and the slipping one's rolling model
-        # under the torque it applied, at most the learned limit
+        # dead-reckon from the gripping wheel's encoder and the slipping one's rolling response
+        # (identified, else nominal) under the torque it applied, at most the learned limit
         tr = max(-limit, min(limit, tc[_T_CMD1]))
         tl = max(-limit, min(limit, tc[_T_CMD1 + 1]))
         pr, pl = rolling_accel(cp, tr, tl)
+        if ok_r:
+            pr = g_r * pr + s_r * c_r
+        if ok_l:
+            pl = g_l * pl + s_l * c_l
         er = tc[_T_EST_RIM] + ts * pr if sr else wr
         el = tc[_T_EST_RIM + 1] + ts * pl if sl else wl
         v = 0.5 * (er + el)
@@ -203,9 +276,9 @@ def traction_observe(cp, tc, m):
         # the motion that takes the encoder odometry's pose to this one
         delta = th - m[2]
         c = math.cos(delta)
-        s = math.sin(delta)
-        tx = x - (c * m[0] - s * m[1])
-        ty = y - (s * m[0] + c * m[1])
+        sn = math.sin(delta)
+        tx = x - (c * m[0] - sn * m[1])
+        ty = y - (sn * m[0] + c * m[1])
         moved = 1.0
         seen = (x, y, th, v, w)
         bridged = 1.0
@@ -221,12 +294,11 @@ def traction_observe(cp, tc, m):
         est_r = wr
         est_l = wl
     tc = (wr, wl, tc[_T_CMD1], tc[_T_CMD1 + 1], tc[_T_CMD2], tc[_T_CMD2 + 1], limit, delta, tx, ty,
-          seen[0], seen[1], seen[2], est_r, est_l, moved)
+          seen[0], seen[1], seen[2], est_r, est_l, moved) + ids
     return seen, 1.0 if sr else 0.0, 1.0 if sl else 0.0, bridged, tc
 
 
 @jitable
 def traction_commit(tc, cmd_r, cmd_l):
     """The traction state after this sample's command (right, left) [N m] was sent."""
-    return (tc[0], tc[1], cmd_r, cmd_l, tc[_T_CMD1], tc[_T_CMD1 + 1], tc[6], tc[7], tc[8], tc[9],
-            tc[10], tc[11], tc[12], tc[13], tc[14], tc[15])
+    return (tc[0], tc[1], cmd_r, cmd_l, tc[_T_CMD1], tc[_T_CMD1 + 1]) + tc[6:]

@@ -59,9 +59,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     parser.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
                         help="keep each wheel within the floor's grip as the controller models it, or the "
                              "driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
-    parser.add_argument("--traction-control", choices=("on", "off"), default="off",
+    parser.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
                         help="the controller's own slip detection, torque cut and bridged odometry "
-                             "(docs/traction.md) (default: %(default)s)")
+                             "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
+                          "--torque-limit driver (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--t-end", type=float, default=None, metavar="S",

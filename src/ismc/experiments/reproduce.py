@@ -51,7 +51,7 @@ INCOMPLETE_FILE = "INCOMPLETE"
 
 
 def configs(scenario: str, *, t_end: float | None = None, transient_s: float | None = None,
-            torque_limit: str = "traction", speed_lead=None, traction_control: str = "off") -> dict:
+            torque_limit: str = "traction", speed_lead=None, traction_control: str = "auto") -> dict:
     """The three runs of the reproduction; ismc_sign is the ISMC with the paper's sign().
 
     t_end [s] shortens the runs (default: the paper's 80 s) and transient_s [s] moves the start
@@ -59,7 +59,7 @@ def configs(scenario: str, *, t_end: float | None = None, transient_s: float | N
     `ismc.simulation.metrics.default_transient`), e.g. for a quick look at a 10-s run; a
     window that would hold no sample (transient_s >= t_end) is refused. speed_lead: the
     identified lead of a speed scenario's set-points (`speed_path`; None: the firmware's).
-    traction_control: the controllers' own slip detection, "on" or "off" (docs/traction.md)."""
+    traction_control: the controllers' own traction control, "auto", "on" or "off" (docs/traction.md)."""
     from ismc.simulation.metrics import check_window, default_transient
 
     changes = {}
@@ -150,7 +150,7 @@ def narrative(metrics: dict, scenario: str, ismc_result=None) -> str:
 def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=print, progress=None,
               t_end: float | None = None, transient_s: float | None = None,
               command: str | None = None, plant: str = "analytic", torque_limit: str = "traction",
-              workers: int = 2, mu: float | None = None, speed_lead=None, traction_control: str = "off") -> dict:
+              workers: int = 2, mu: float | None = None, speed_lead=None, traction_control: str = "auto") -> dict:
     """Run, store, plot and report. Returns the metrics dict written to metrics.json.
 
     Parameters
@@ -252,7 +252,7 @@ def reproduce(out_dir="out/reproduce", *, scenario: str = "koala-lab", echo=prin
                                 + (f" --plant {plant}" if plant != "analytic" else "")
                                 + (f" --mu {mu:g}" if mu is not None else "")
                                 + (f" --torque-limit {torque_limit}" if torque_limit != "traction" else "")
-                                + (f" --traction-control {traction_control}" if traction_control != "off" else "")}
+                                + (f" --traction-control {traction_control}" if traction_control != "auto" else "")}
     if on_mujoco:  # the floor the MuJoCo robot ran on, whether or not the controller was told it
         metrics["floor_mu"] = floor_mu
     for name, res in stored.items():

@@ -125,17 +125,18 @@ def paper_law(name: str, ts: float = TS):
 
 
 def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
-                     traction_control: str = "off", *, speed_lead=None) -> Controller:
+                     traction_control: str = "auto", *, speed_lead=None) -> Controller:
     """The law `name` (see `paper_law`) on the nominal model, L = 0.1 m, the scenario's driver
     limit; with torque_limit = "traction" (default) also the traction limit of the scenario's
     floor (`TRACTION_MU`, the middle wheel's share), with "driver" the driver's limit alone.
-    traction_control "on" or "off" (default): the controller's own slip detection and traction
-    control (`ismc.control.traction_control`, docs/traction.md). speed_lead: on a speed
+    traction_control "auto" (default: on when the controller is told nothing of the floor,
+    torque_limit "driver"), "on" or "off": the controller's own traction control
+    (`ismc.control.traction_control`, docs/traction.md). speed_lead: on a speed
     scenario, the lead of `speed_path` (None: the firmware's)."""
     commands = registry.commands(name)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("torque_limit", torque_limit, TORQUE_LIMITS)
-    check_choice("traction_control", traction_control, ("on", "off"))
+    check_choice("traction_control", traction_control, ("auto", "on", "off"))
     plant = SCENARIOS[scenario]()
     speed = plant.speed_interface.enabled
     if not speed and "torque" not in commands:
@@ -179,7 +180,7 @@ def speed_path(ctrl: Controller, plant: Plant, *, lead=None) -> Controller:
 
 
 def paper_experiment(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
-                     traction_control: str = "off", *, speed_lead=None, **changes) -> SimulationConfig:
+                     traction_control: str = "auto", *, speed_lead=None, **changes) -> SimulationConfig:
     """Eq. (30) eight, q(0) = (0, 0, 0), Ts = 0.05 s, 80 s, on `scenario`, controller `name`
     (torque_limit, traction_control, speed_lead: see `paper_controller`)."""
     check_choice("scenario", scenario, tuple(SCENARIOS))

@@ -213,7 +213,8 @@ def _controller_scalars(ctrl, ts: float) -> dict[str, float]:
     common = dict(zip(COMMON_FIELDS, (ts, ctrl.lookahead, n.mass, n.inertia, n.wheel_radius_right,
                                       n.wheel_radius_left, n.axle_length, ctrl.wheel_torque_limit,
                                       ctrl.speed_limit, ctrl.speed_lead, ctrl.speed_anchor)))
-    common.update(ctrl.traction_control.record_fields(ts, 0.5 * (n.wheel_radius_right + n.wheel_radius_left)))
+    common.update(ctrl.traction_control.record_fields(ts, 0.5 * (n.wheel_radius_right + n.wheel_radius_left),
+                                                      told=ctrl.traction_mu > 0.0))
     law = _numeric_fields(ctrl.law)
     clash = set(law) & set(common)
     if clash:
