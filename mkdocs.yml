@@ -24,6 +24,7 @@ nav:
       - The koala-lab scenario: koala-lab.md
       - The speed path's lead, identified: identify.md
       - The MuJoCo Koala: mujoco.md
+      - Traction control: traction.md
       - Campaigns: campaigns.md
       - Hardware: hardware.md
       - Benchmarks: benchmarks.md

@@ -1,14 +1,15 @@
 """Regenerate the tables of docs/traction.md:
 
-    python docs/make_traction.py [--runs 1000]
+    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco]
 
 1. Floors: koala-lab-traction at several mu, load shares and masses, the controller told nothing
    of the floor (the driver's limit alone) with traction control off and on, and told the true
    grip; max error after 40 s and the odometry's error at 80 s (from q(0) = 0, encoder odometry).
-2. Why the detector misses the start: the rims' measured acceleration against the nominal
-   rolling bound at the samples the wheels really slip, and its largest value on plants that
-   never slip (koala-lab, the campaign's masses).
-3. The campaign of issue 17 for ismc and discrete-ismc-fast, traction control off and on.
+2. The MuJoCo Koala and the MuJoCo two-wheel robot at several floors, the same three ways.
+3. Why the nominal model's bound alone cannot see the Koala's start: the rims' measured
+   acceleration against it at the samples the wheels really slip, and its largest value on
+   plants that never slip (koala-lab, the campaign's masses), traction control off.
+4. The campaign of issue 17 per law, traction control off and on.
 Prints markdown; every number comes from the simulator.
 """
 from __future__ import annotations
@@ -32,6 +33,8 @@ LAWS = ("pid", "ismc", "discrete-ismc-fast")
 
 
 def floor_config(law, mu, share, mass, *, mode="off", told=False):
+    """koala-lab-traction on floor (mu, load share) with the robot's mass, the controller told
+    nothing (traction control `mode`), or told the true grip (traction control off)."""
     cfg = paper_experiment(law, "koala-lab-traction", torque_limit="driver")
     p = cfg.plant
     p = dataclasses.replace(p, traction=dataclasses.replace(p.traction, mu=mu, middle_share=share),
@@ -46,22 +49,42 @@ def errors(result):
     rec = result.record
     e = np.hypot(rec[:, L.R_E], rec[:, L.R_E + 1])
     k40 = int(round(40.0 / result.config.ts))
-    st, m = rec[-1, L.R_STATE:L.R_STATE + L.N_STATE], rec[-1, L.R_MEAS:L.R_MEAS + 5]
+    st, m = rec[-1, L.R_STATE:L.R_STATE + L.N_STATE], rec[-1, L.R_SEEN:L.R_SEEN + 5]  # the pose the law used
     flags = int(np.nansum(rec[:, L.R_SLIP:L.R_SLIP + 2].max(axis=1)))
     return 100 * np.nanmax(e[k40:]), 1000 * np.hypot(m[0] - st[0], m[1] - st[1]), flags, result.status
 
 
+def cell(r):
+    return f"{r[0]:.2f} / {r[1]:.1f}" + ("" if r[3] == "ok" else f" ({r[3]})")
+
+
 def floors_table():
-    print("| law | mu | load share | mass [kg] | off: e after 40 s [cm] / odometry at 80 s [mm] | "
-          "on: e / odometry / samples flagged | told the grip: e / odometry |")
+    print("| law | mu | load share | mass [kg] | told nothing, off: e after 40 s [cm] / odometry at 80 s [mm] | "
+          "told nothing, traction control: e / odometry / samples flagged | told the grip: e / odometry |")
     print("|---|---|---|---|---|---|---|")
     for law in LAWS:
         for mu, share, mass in FLOORS:
             off = errors(simulate(floor_config(law, mu, share, mass)))
             on = errors(simulate(floor_config(law, mu, share, mass, mode="on")))
             told = errors(simulate(floor_config(law, mu, share, mass, told=True)))
-            cell = lambda r: f"{r[0]:.2f} / {r[1]:.1f}" + ("" if r[3] == "ok" else f" ({r[3]})")
             print(f"| {law} | {mu} | {share} | {mass} | {cell(off)} | {cell(on)} / {on[2]} | {cell(told)} |")
+
+
+def mujoco_table():
+    from ismc.plants.mujoco_koala import prepare, simulate_mujoco
+    print("| robot | mu | law | told nothing, off: e after 40 s [cm] / odometry at 80 s [mm] | "
+          "told nothing, traction control: e / odometry / samples flagged | told the grip: e / odometry |")
+    print("|---|---|---|---|---|---|")
+    for robot, mus in (("koala", (0.2, 0.35, 0.5, 0.8)), ("diffdrive", (0.2, 0.35, 0.5, 0.8))):
+        for mu in mus:
+            for law in ("pid", "ismc", "discrete-ismc-fast"):
+                row = []
+                for mode, limit in (("off", "driver"), ("on", "driver"), ("off", "traction")):
+                    cfg = paper_experiment(law, "koala-lab", torque_limit="driver", traction_control=mode)
+                    cfg = prepare(cfg, limit, robot=robot, mu=mu)
+                    row.append(errors(simulate_mujoco(cfg, robot=robot, mu=mu)))
+                print(f"| {robot} | {mu} | {law} | {cell(row[0])} | {cell(row[1])} / {row[1][2]} | {cell(row[2])} |",
+                      flush=True)
 
 
 def rim_excess(cfg):
@@ -114,11 +137,15 @@ def detector_table():
                   f"{np.max(rel[slip <= 0.01]):+.2f} |")
 
 
-def campaign_table(runs: int):
-    ranges = {"mu": (0.15, 0.9), "load_share": (0.33, 0.5), "mass": (2.52, 5.04), "coulomb": (0.0, 0.1)}
-    print(f"| law | traction control | runs | p50 [cm] | p95 [cm] | max [cm] | diverged |")
+CAMPAIGN = {"mu": (0.15, 0.9), "load_share": (0.33, 0.5), "mass": (2.52, 5.04), "coulomb": (0.0, 0.1)}
+
+
+def campaign_table(runs: int, ranges=None, title="", laws=("pid", "ismc", "super-twisting", "discrete-ismc",
+                                                            "discrete-ismc-fast")):
+    ranges = ranges or CAMPAIGN
+    print(f"{title}| law | traction control | runs | p50 [cm] | p95 [cm] | max [cm] | diverged |")
     print("|---|---|---|---|---|---|---|")
-    for law in ("ismc", "discrete-ismc-fast"):
+    for law in laws:
         for mode in ("off", "on"):
             base = paper_experiment(law, "koala-lab-traction", torque_limit="driver", traction_control=mode)
             cfgs = draw_configs(base, ranges, runs, seed=11)
@@ -133,11 +160,18 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--skip-campaign", action="store_true")
+    ap.add_argument("--skip-mujoco", action="store_true")
     args = ap.parse_args()
     print("### Floors\n")
     floors_table()
-    print("\n### The detector's test at the start\n")
+    if not args.skip_mujoco:
+        print("\n### MuJoCo\n")
+        mujoco_table()
+    print("\n### The nominal model's bound at the start\n")
     detector_table()
     if not args.skip_campaign:
         print("\n### Campaign\n")
         campaign_table(args.runs)
+        print()
+        campaign_table(args.runs, {**CAMPAIGN, "load_share": (0.4, 0.5)}, laws=("ismc", "discrete-ismc-fast"),
+                       title="The same with load_share 0.4 to 0.5 (the corner below 0.4 is a turning problem):\n\n")

@@ -26,6 +26,8 @@ import math
 import numpy as np
 import pytest
 
+from ismc.control.traction_control import TractionControl
+
 from ismc.control.command import limit_scale, speed_command, torque_command, velocity_command
 from ismc.control.controller import Controller
 from ismc.control.laws.ismc import ISMC, advance_mu, initial_mu, sliding_terms, switching
@@ -376,7 +378,10 @@ def saturating_ismc():
     sensors = Sensors(position_noise=SIGMAS[0], heading_noise=SIGMAS[2], speed_noise=SIGMAS[3],
                       yaw_rate_noise=SIGMAS[4])
     cfg = paper_experiment("ismc", "ideal", plant=Plant(sensors=sensors), seed=2024, transient_s=3.0)
-    cfg = cfg.replace(controller=dataclasses.replace(cfg.controller, torque_limit=0.15))
+    # traction control off: the run saturates on the controller's own limit from the first sample
+    # (told nothing of the floor it would start softly, docs/traction.md)
+    cfg = cfg.replace(controller=dataclasses.replace(cfg.controller, torque_limit=0.15,
+                                                     traction_control=TractionControl(mode="off")))
     return cfg, simulate(cfg)
 
 
@@ -401,6 +406,7 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
     phid = np.column_stack([(v + 0.5 * robot.axle_length * w) / robot.wheel_radius_right,
                             (v - 0.5 * robot.axle_length * w) / robot.wheel_radius_left])[:n]
     limit = cfg.controller.wheel_torque_limit
+    assert np.all(r.traction_limit == limit)  # traction control off: the record says the controller's limit
     sat = np.max(np.abs(r.command), axis=1) > limit * (1 - 1e-12)   # scaled onto the limit
     np.testing.assert_array_equal(sat, r.saturated)
     s = r.sliding
@@ -416,7 +422,7 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
         "max_abs_s": np.abs(s).max(), "rms_s": np.sqrt(np.mean(s ** 2)),
     }
     assert 0.005 < expected["saturated_fraction"] < 0.5     # both kinds of sample occur
-    assert expected["peak_torque_nm"] == pytest.approx(limit, rel=1e-12)
+    assert expected["peak_torque_nm"] == pytest.approx(cfg.controller.wheel_torque_limit, rel=1e-12)
     assert expected["max_abs_s"] > 0.01 and expected["energy_j"] > 0.01
     assert abs(tau[0]).max() > 0.1 and np.abs(np.diff(tau, axis=0)).max() > 0.0
     # the record's traction columns of a plant without traction are zeros, not left unwritten

@@ -99,8 +99,8 @@ def test_odometry_error_grows_only_while_slipping():
 
 def test_traction_aware_limit_prevents_the_startup_slip():
     peaks = {}
-    for limit in ("driver", "traction"):
-        cfg = paper_experiment("ismc", "koala-lab-slippery", limit, t_end=6.0, transient_s=5.0)
+    for limit in ("driver", "traction"):  # the driver's limit alone, without traction control
+        cfg = paper_experiment("ismc", "koala-lab-slippery", limit, "off", t_end=6.0, transient_s=5.0)
         cfg = cfg.replace(plant=strong(cfg.plant),
                           controller=dataclasses.replace(cfg.controller, torque_limit=0.8))
         r = simulate(cfg)
@@ -109,15 +109,19 @@ def test_traction_aware_limit_prevents_the_startup_slip():
     assert peaks["traction"] < 0.03  # kept within mu N_m R: the tread's wind-up only
 
 
-def test_slippery_plant_ismc_within_a_centimetre_only_with_the_traction_limit():
-    e = {lim: simulate(paper_experiment("ismc", "koala-lab-slippery", lim), record=False)
-         .kernel_metrics["max_error_after_transient_m"] for lim in ("driver", "traction")}
-    assert e["traction"] <= 0.01 < e["driver"]
+def test_slippery_plant_ismc_within_a_centimetre_told_the_grip_or_finding_it_out():
+    e = {(lim, tc): simulate(paper_experiment("ismc", "koala-lab-slippery", lim, tc), record=False)
+         .kernel_metrics["max_error_after_transient_m"]
+         for lim, tc in (("driver", "off"), ("traction", "auto"), ("driver", "auto"))}
+    # told nothing and without traction control the start spins the wheels; told the grip, or
+    # told nothing with the traction control (auto: on exactly then), within a centimetre
+    assert e[("traction", "auto")] <= 0.01 < e[("driver", "off")]
+    assert e[("driver", "auto")] <= 0.01
 
 
 def test_layer_off_is_the_old_plant_bit_for_bit():
     # koala-lab-traction with the layer off is koala-lab: the numbers quoted before the layer existed
-    cfg = paper_experiment("ismc", "koala-lab-traction", "driver")
+    cfg = paper_experiment("ismc", "koala-lab-traction", "driver", "off")
     off = cfg.replace(plant=dataclasses.replace(cfg.plant, traction=Traction()))
     r = simulate(off)
     assert r.kernel_metrics["max_error_after_transient_m"] == pytest.approx(0.0058962648340236574, rel=1e-15)

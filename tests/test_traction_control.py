@@ -70,9 +70,12 @@ def test_spin_flagged_and_hard_legal_acceleration_not():
     assert not info0["slip"].any() and not info1["slip"].any()
     # a robot half the nominal mass's worth faster (within margin 1.0: up to twice) is still legal
     assert not first_two(step, 1.9)[-1]["slip"].any()
-    # a spin: the rims ran at three times what the torque can do to a rolling robot
-    info = first_two(step, 3.0)[-1]
-    assert info["slip"].all() and info["bridged"]
+    # a spin: the rims ran at three times what the torque can do to a rolling robot; the wheel
+    # pushing at the limit (the right one, the start turns left) is flagged, the other is not
+    # tested (a wheel below the limit is not where the grip is probed)
+    cmd0, _, _, _, _, _, info = first_two(step, 3.0)
+    assert abs(cmd0[0]) == max(abs(cmd0)) > abs(cmd0[1])
+    assert info["slip"].tolist() == [True, False] and info["bridged"]
     # the threshold is the model's: a robot told a 5x wider margin takes the same spin as legal
     assert not first_two(stepper(margin=5.0), 3.0)[-1]["slip"].any()
 
@@ -192,8 +195,12 @@ def test_bridged_odometry_dead_reckons_then_moves_the_encoder_pose_rigidly():
     # learned limit (the grip the slip revealed), not the encoder
     cap = info1["traction_limit"]
     dv, dw = rolling(step.controller, *np.clip(cmd0, -cap, cap))
-    assert seen[3] == pytest.approx(dv * TS, rel=1e-9) and seen[4] == pytest.approx(dw * TS, rel=1e-9)
-    assert seen[3] < m1[3] / 2
+    half = 0.5 * step.controller.nominal.axle_length
+    right = (dv + half * dw) * TS          # the slipping right rim, from the model (from rest)
+    left = m1[3] - half * m1[4]            # the gripping left rim, from its encoder
+    assert seen[3] == pytest.approx(0.5 * (right + left), rel=1e-9)
+    assert seen[4] == pytest.approx((right - left) / (2 * half), rel=1e-9)
+    assert seen[3] < m1[3]
     # afterwards the encoder pose, moved by one rigid motion, for every later sample
     ma = advance(m1, 0.01, 0.2)
     mb = advance(ma, 0.0, -0.1)
@@ -235,7 +242,7 @@ def test_simulated_runs_off_equal_before_and_on_equal_off_where_nothing_slips():
 
 def test_bad_traction_control_values_are_refused_with_one_line():
     for kw, word in ((dict(margin=-1.0), "margin"), (dict(cut=0.0), "cut"), (dict(cut=1.5), "cut"),
-                     (dict(recovery=0.0), "recovery"), (dict(mode="auto"), "mode"),
+                     (dict(recovery=0.0), "recovery"), (dict(mode="maybe"), "mode"),
                      (dict(wheel_inertia=-1e-3), "wheel_inertia"), (dict(encoder_ppr=0), "encoder_ppr")):
         with pytest.raises(ParameterError, match=word) as exc:
             TractionControl(**kw)

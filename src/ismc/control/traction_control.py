@@ -31,9 +31,12 @@ this robot is, c: its friction), with exponential forgetting over `id_memory` [s
 `id_samples` samples are in the fit, a wheel pushing at the limit slips when its rim outruns its
 own rolling response,
 
-    s a > pred + id_margin |pred| + a_q,     pred = g s a_roll + c,   s = sign of the rim speed.
+    s a > pred + id_margin |pred| + a_q + 3 sigma,     pred = g s a_roll + c,   s = sign of the rim speed,
 
-Before that (the first samples), the nominal model's bound is the test: a rim faster than
+sigma being the fit's residual spread (the measurement's own noise, whatever the sensors).
+
+Before that (the first samples), the nominal model's bound is the test, also only while the
+wheel pushes at the limit: a rim faster than
 (1 + margin) times the larger a_roll of the two commands, in the direction it drives; margin 1.0
 admits robots down to half the nominal mass. A fit outside any plausible robot (g outside
 [0.25, 4]) tests nothing. a_q = 2 (2 pi R / ppr) / Ts^2 is two encoder counts of rim speed
@@ -67,10 +70,10 @@ Cut = Annotated[float, Field(gt=0, le=1), Allowed("in (0, 1]")]
 #: Width of the traction state carried in the controller's command state, in this order:
 #: previous rim speeds (2), the last two commands (4), the learned limit, the rigid motion
 #: (delta, tx, ty), the estimated pose (x, y, theta) and rim speeds (2) of the last sample,
-#: whether the motion is not the identity, and the rolling identification's sums (2 x 5).
-N_TRACTION = 26
+#: whether the motion is not the identity, and the rolling identification's sums (2 x 6).
+N_TRACTION = 28
 _T_RIM, _T_CMD1, _T_CMD2, _T_LIMIT, _T_MOTION, _T_POSE, _T_EST_RIM, _T_MOVED = 0, 2, 4, 6, 7, 10, 13, 15
-#: the identification's sums per wheel (n, sum x, sum y, sum xx, sum xy), right then left
+#: the identification's sums per wheel (n, sum x, sum y, sum xx, sum xy, sum yy), right then left
 _T_ID = 16
 #: Where the learned limit [N m] is in the traction state (inf for a controller without a torque limit).
 TRACTION_LIMIT = _T_LIMIT
@@ -103,16 +106,20 @@ class TractionControl:
     id_samples: Positive = 5.0              # [-]
     id_memory: Positive = 2.0               # [s]
 
-    def active(self, told: bool) -> bool:
-        """Does it act? "on": yes; "off": no; "auto": unless the controller is told the floor
-        (`told`: its traction_mu > 0, whose traction limit then keeps the torques within the grip)."""
+    def active(self, told: bool, torque_limit: float) -> bool:
+        """Does it act? Never without a torque limit (there is no limit to learn within: the
+        ideal plant's controller). Then "on": yes; "off": no; "auto": unless the controller is
+        told the floor (`told`: its traction_mu > 0, whose traction limit keeps the torques within
+        the grip already)."""
+        if not math.isfinite(torque_limit):
+            return False
         return self.mode == "on" or (self.mode == "auto" and not told)
 
-    def record_fields(self, ts: float, wheel_radius: float, told: bool) -> dict[str, float]:
-        """The controller record's tc_* fields for sample period ts [s], nominal radius [m] and
-        whether the controller is told the floor (see `active`)."""
+    def record_fields(self, ts: float, wheel_radius: float, told: bool, torque_limit: float) -> dict[str, float]:
+        """The controller record's tc_* fields for sample period ts [s], nominal radius [m],
+        whether the controller is told the floor and its torque limit [N m] (see `active`)."""
         quantum = 2.0 * (2.0 * math.pi * wheel_radius / self.encoder_ppr) / (ts * ts)
-        return {"tc_on": 1.0 if self.active(told) else 0.0, "tc_inertia": self.wheel_inertia,
+        return {"tc_on": 1.0 if self.active(told, torque_limit) else 0.0, "tc_inertia": self.wheel_inertia,
                 "tc_margin": self.margin, "tc_quantum": quantum, "tc_cut": self.cut,
                 "tc_rise": min(1.0, ts / self.recovery), "tc_start": self.start, "tc_floor": self.floor,
                 "tc_id_margin": self.id_margin, "tc_id_samples": self.id_samples,
@@ -166,17 +173,19 @@ def traction_init(cp, m):
     wl = m[3] - half * m[4]
     limit = cp.torque_limit * cp.tc_start if cp.tc_on != 0.0 else cp.torque_limit
     return (wr, wl, 0.0, 0.0, 0.0, 0.0, limit, 0.0, 0.0, 0.0, m[0], m[1], m[2], wr, wl, 0.0,
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @jitable
-def _fit(n, sx, sy, sxx, sxy):
-    """Least squares y = g x + c from the (forgetting) sums -> (g, c, usable)."""
+def _fit(n, sx, sy, sxx, sxy, syy):
+    """Least squares y = g x + c from the (forgetting) sums -> (g, c, residual std, usable)."""
     det = n * sxx - sx * sx
     if n < 2.0 or det <= 1e-9 * n * sxx:
-        return 1.0, 0.0, False
+        return 1.0, 0.0, 0.0, False
     g = (n * sxy - sx * sy) / det
-    return g, (sy - g * sx) / n, 0.25 <= g <= 4.0
+    c = (sy - g * sx) / n
+    residual = max(syy - g * sxy - c * sy, 0.0) / n
+    return g, c, math.sqrt(residual), 0.25 <= g <= 4.0
 
 
 @jitable
@@ -186,8 +195,8 @@ def _wheel(cp, tc, i, a, w, a1, a2, limit):
     last two commands. With the robot's own rolling response identified (a = g a_roll + c, in
     the direction of motion), a pushing wheel slips when it outruns that by id_margin; before,
     the nominal model's bound with `margin`."""
-    k = _T_ID + 5 * i
-    g, c, usable = _fit(tc[k], tc[k + 1], tc[k + 2], tc[k + 3], tc[k + 4])
+    k = _T_ID + 6 * i
+    g, c, spread, usable = _fit(tc[k], tc[k + 1], tc[k + 2], tc[k + 3], tc[k + 4], tc[k + 5])
     learning = tc[k] < cp.tc_id_samples
     usable = usable and not learning
     s = 1.0 if w >= 0.0 else -1.0
@@ -195,9 +204,9 @@ def _wheel(cp, tc, i, a, w, a1, a2, limit):
     pushing = max(abs(tc[_T_CMD1 + i]), abs(tc[_T_CMD2 + i])) >= 0.95 * limit  # at the limit
     if usable:
         pred = g * x + c
-        slipping = pushing and x > 0.0 and s * a > pred + cp.tc_id_margin * abs(pred) + cp.tc_quantum
+        slipping = pushing and x > 0.0 and s * a > pred + cp.tc_id_margin * abs(pred) + cp.tc_quantum + 3.0 * spread
     elif learning:  # too few rolling samples yet: the nominal model's bound
-        slipping = _slipping(a, w, a1, a2, cp.tc_margin, cp.tc_quantum)
+        slipping = pushing and _slipping(a, w, a1, a2, cp.tc_margin, cp.tc_quantum)
     else:  # a fit outside any plausible robot: no test rather than a wrong one
         slipping = False
     return slipping, s, g, c, usable
@@ -236,18 +245,20 @@ def traction_observe(cp, tc, m):
         if limit >= cp.torque_limit * (1.0 - 1e-3):
             limit = cp.torque_limit
     # the identification learns from the samples that rolled, while the rims turn
-    ids = tc[16:26]  # _T_ID: numba slices a tuple with literal bounds only
+    ids = tc[16:28]  # _T_ID: numba slices a tuple with literal bounds only
     moving = 5.0 * cp.tc_quantum * ts  # [m/s], ten encoder counts of rim speed per sample
     f = cp.tc_forget
     if not (sr or sl):
         xr = s_r * 0.5 * (a1r + a2r)
         xl = s_l * 0.5 * (a1l + a2l)
+        yr = s_r * ar
+        yl = s_l * al
         if abs(wr) > moving and abs(xr) > 0.05:
-            ids = (f * ids[0] + 1.0, f * ids[1] + xr, f * ids[2] + s_r * ar, f * ids[3] + xr * xr,
-                   f * ids[4] + xr * s_r * ar) + ids[5:]
+            ids = (f * ids[0] + 1.0, f * ids[1] + xr, f * ids[2] + yr, f * ids[3] + xr * xr,
+                   f * ids[4] + xr * yr, f * ids[5] + yr * yr) + ids[6:]
         if abs(wl) > moving and abs(xl) > 0.05:
-            ids = ids[:5] + (f * ids[5] + 1.0, f * ids[6] + xl, f * ids[7] + s_l * al, f * ids[8] + xl * xl,
-                             f * ids[9] + xl * s_l * al)
+            ids = ids[:6] + (f * ids[6] + 1.0, f * ids[7] + xl, f * ids[8] + yl, f * ids[9] + xl * xl,
+                             f * ids[10] + xl * yl, f * ids[11] + yl * yl)
     delta = tc[_T_MOTION]
     tx = tc[_T_MOTION + 1]
     ty = tc[_T_MOTION + 2]

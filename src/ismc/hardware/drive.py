@@ -267,7 +267,7 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
             row[L.R_YD:L.R_YD + 2] = yd
             row[L.R_E:L.R_E + 2] = info["e"]
             row[L.R_Y:L.R_Y + 2] = yd + info["e"]
-            record_info(row, info)
+            record_info(row, meas, info)
             tim["h_s"][k] = t_h - start
             tim["compute_s"][k] = t_c - t_h
             if sink is not None:

@@ -471,7 +471,7 @@ def simulate_mujoco(config: SimulationConfig, *, path: str | None = None, robot=
         row[L.R_Y:L.R_Y + 2] = (y1, y2)
         row[L.R_YD:L.R_YD + 2] = (yd1, yd2)
         row[L.R_E:L.R_E + 2] = (y1 - yd1, y2 - yd2)
-        record_info(row, info)
+        record_info(row, meas, info)
         if k == n:
             break
         sim.advance(old, cmd, steps)

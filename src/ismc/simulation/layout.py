@@ -168,13 +168,15 @@ RECORD = Layout("record", (
     Block("yd", 2, "m", "reference y_d", ("yd1", "yd2")),
     Block("e", 2, "m", "true output error y - y_d", ("e1", "e2")),
     Block("s", 2, "m/s", "sliding variable (NaN for laws without one)", ("s1", "s2")),
-    Block("meas", N_MEAS, "SI", "what the controller's law used (the measurement, its pose bridged over slips)",
+    Block("meas", N_MEAS, "SI", "what the controller saw (its sensors' measurement)",
           tuple("meas_" + n for n in MEASUREMENT.columns())),
     Block("saturated", 1, "-", "1 when the command was scaled to its limit"),
     Block("gain", 1, "m/s^2", "switching gain in use (NaN for laws without one)"),
     Block("slip", 2, "-", "1 when the traction control flagged the wheel slipping", ("slip_r", "slip_l")),
     Block("bridged", 1, "-", "1 when the pose the controller used was dead-reckoned over a slip"),
     Block("traction_limit", 1, "N m", "the traction control's learned torque limit"),
+    Block("seen", N_MEAS, "SI", "the measurement the law used: meas, its pose bridged over slips",
+          tuple("seen_" + n for n in MEASUREMENT.columns())),
 ))
 N_REC = RECORD.width
 
@@ -199,5 +201,6 @@ R_GAIN = RECORD.start("gain")
 R_SLIP = RECORD.start("slip")
 R_BRIDGED = RECORD.start("bridged")
 R_TLIMIT = RECORD.start("traction_limit")
+R_SEEN = RECORD.start("seen")
 STATUS_OK, STATUS_DIVERGED, STATUS_NONFINITE, STATUS_RUNAWAY, STATUS_SAFE_STOP = (
     STATUS_CODES[n] for n in ("ok", "diverged", "non-finite", "runaway", "safe-stop"))

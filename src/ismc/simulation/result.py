@@ -130,6 +130,22 @@ class SimulationResult:
         return self.block("meas")
 
     @property
+    def seen(self) -> np.ndarray:
+        """(T, 5): the measurement the law used: `measurement`, its pose moved by the traction
+        control's correction of past slips (docs/traction.md); equal to it while nothing slipped."""
+        return self.block("seen")
+
+    @property
+    def slip(self) -> np.ndarray:
+        """(T, 2) bool: the traction control flagged the wheel (right, left) slipping at t_k."""
+        return self.block("slip") > 0.5
+
+    @property
+    def traction_limit(self) -> np.ndarray:
+        """(T,) the traction control's learned torque limit [N m] at t_k."""
+        return self.record[:, L.R_TLIMIT]
+
+    @property
     def saturated(self) -> np.ndarray:
         """(T,) bool: the command computed at t_k was scaled to its limit."""
         return self.record[:, L.R_SAT] > 0.5

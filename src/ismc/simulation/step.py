@@ -158,12 +158,14 @@ class StepController:
                  "seen": info[L.INFO.slice("seen")]})
 
 
-def record_info(row: np.ndarray, info: dict) -> None:
-    """Write the controller's part of a record row (layout.RECORD) from `update`'s info, as the
-    simulation kernel writes it: s, saturated, gain, slip, bridged, traction_limit, and the
-    measurement the law used (meas). For loops outside the kernel (MuJoCo, a real robot)."""
+def record_info(row: np.ndarray, measurement, info: dict) -> None:
+    """Write the controller's part of a record row (layout.RECORD) from the measurement it was
+    given and `update`'s info, as the simulation kernel writes it: meas, s, saturated, gain,
+    slip, bridged, traction_limit and seen (the measurement the law used). For loops outside
+    the kernel (MuJoCo, a real robot)."""
     row[L.R_S:L.R_S + 2] = info["s"]
-    row[L.R_MEAS:L.R_MEAS + L.N_MEAS] = info["seen"]
+    row[L.R_MEAS:L.R_MEAS + L.N_MEAS] = measurement
+    row[L.R_SEEN:L.R_SEEN + L.N_MEAS] = info["seen"]
     row[L.R_SAT] = float(info["saturated"])
     row[L.R_GAIN] = info["gain"]
     row[L.R_SLIP:L.R_SLIP + 2] = info["slip"]

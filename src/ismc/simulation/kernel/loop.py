@@ -19,7 +19,7 @@ from ismc.models.robot import torques_from_force_moment, wheel_speeds
 from ismc.references.trajectories import evaluate_reference
 from ismc.simulation import metrics as M
 from ismc.simulation.layout import (I_SAFE_STOP, N_INFO, N_MEAS, N_REC, N_STATE, R_CMD, R_E, R_GAIN,
-                                    R_BRIDGED, R_MEAS, R_S, R_SAT, R_SLIP, R_STATE, R_T, R_TLIMIT, R_Y, R_YD, STATUS_DIVERGED,
+                                    R_BRIDGED, R_MEAS, R_S, R_SAT, R_SEEN, R_SLIP, R_STATE, R_T, R_TLIMIT, R_Y, R_YD, STATUS_DIVERGED,
                                     STATUS_NONFINITE, STATUS_OK, STATUS_RUNAWAY, STATUS_SAFE_STOP, X_PHI_L, X_PHI_R, X_TAU_L, X_TAU_R, X_V,
                                     X_W, X_X, X_Y, X_TH)
 
@@ -151,7 +151,8 @@ def run_one(pp, cp, rp, x0, n_samples, substeps, ticks, seed, window_start, max_
             row[R_S] = info[2]
             row[R_S + 1] = info[3]
             for i in range(N_MEAS):
-                row[R_MEAS + i] = info[13 + i]
+                row[R_MEAS + i] = seen[i]
+                row[R_SEEN + i] = info[13 + i]
             row[R_SAT] = info[6]
             row[R_GAIN] = info[7]
             row[R_SLIP] = info[9]
