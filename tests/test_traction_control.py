@@ -288,3 +288,36 @@ def test_experiment_file_sets_traction_control(tmp_path):
                     '[config.controller.traction_control]\ncut = 2.0\n')
     with pytest.raises(ParameterError, match="cut"):
         load_experiment(path, out=str(tmp_path / "o"))
+
+
+def test_speed_robot_soft_start_bounds_the_set_points_rate():
+    """On a speed robot the learned limit bounds the set-points' rate: the rim acceleration the
+    limit's torque gives the nominal rolling robot, R tau / (m R^2 / 2 + J)."""
+    def speed_step(mode):
+        ctrl = make_controller("pid", command="speed", torque_limit=LIMIT, speed_limit=1.0,
+                               traction_control=TractionControl(mode=mode))
+        return StepController(ctrl, FigureEight(), ts=TS)
+    m0 = (0.0, 0.0, 0.0, 0.0, 0.0)
+    on, off = speed_step("on"), speed_step("off")
+    c_on, _, i_on = on.update(0.0, m0, on.init(0.0, m0))
+    c_off, _, i_off = off.update(0.0, m0, off.init(0.0, m0))
+    n = on.controller.nominal
+    r = 0.5 * (n.wheel_radius_right + n.wheel_radius_left)
+    a_max = r * i_on["traction_limit"] / (0.5 * n.mass * r * r + on.controller.traction_control.wheel_inertia)
+    assert i_on["traction_limit"] < LIMIT and i_off["traction_limit"] == LIMIT
+    assert max(abs(c_on)) == pytest.approx(TS * a_max, rel=1e-12)   # from rest: Ts times the rate
+    assert i_on["saturated"] and max(abs(c_on)) < max(abs(c_off))
+    assert c_on[0] / c_on[1] == pytest.approx(c_off[0] / c_off[1], rel=1e-12)
+
+
+def test_slippery_speed_robot_told_nothing_within_a_centimetre():
+    """koala-speed on a floor of mu 0.2 (its on-board loop's 0.3 N m above the grip): the start
+    spins the wheels (9 cm after the transient), the soft start keeps them within it."""
+    from ismc.experiments.scenarios import koala_lab_traction
+    from ismc.simulation.simulate import simulate
+    e = {}
+    for tc in ("off", "auto"):
+        cfg = paper_experiment("pid", "koala-speed", "driver", tc)
+        plant = dataclasses.replace(cfg.plant, traction=dataclasses.replace(koala_lab_traction().traction, mu=0.2))
+        e[tc] = simulate(cfg.replace(plant=plant), record=False).kernel_metrics["max_error_after_transient_m"]
+    assert e["auto"] <= 0.01 < 0.05 < e["off"]

@@ -144,6 +144,36 @@ def rolling_accel(cp, tau_r, tau_l):
 
 
 @jitable
+def rate_limit(cp, tc, u1, u2):
+    """A speed robot's side of the learned limit: the set-points' rate. Its on-board loop sets
+    the torques, so the limit tc's torque [N m] is turned into the rim acceleration it gives the
+    nominal rolling robot on both wheels, R tau / (m R^2 / 2 + J), and the pseudo-acceleration
+    u = (v', omega') [m/s^2, rad/s^2] is scaled (both rims alike) to keep the rims within it.
+
+    -> (u1, u2 scaled, new traction state with the limit risen one sample, scale in (0, 1])."""
+    if cp.tc_on == 0.0:
+        return u1, u2, tc, 1.0
+    r = 0.5 * (cp.wheel_radius_right + cp.wheel_radius_left)
+    limit = _risen(cp, tc[_T_LIMIT])
+    a_max = r * limit / (0.5 * cp.mass * r * r + cp.tc_inertia)
+    half = 0.5 * cp.axle_length
+    peak = max(abs(u1 + half * u2), abs(u1 - half * u2))
+    scale = a_max / peak if peak > a_max else 1.0
+    return u1 * scale, u2 * scale, tc[:6] + (limit,) + tc[7:], scale
+
+
+@jitable
+def _risen(cp, limit):
+    """The learned limit one sample later without a slip: toward the driver's limit with time
+    constant `recovery`, exactly the driver's once within 0.1 % of it."""
+    if limit < cp.torque_limit:
+        limit = limit + cp.tc_rise * (cp.torque_limit - limit)
+        if limit >= cp.torque_limit * (1.0 - 1e-3):
+            limit = cp.torque_limit
+    return limit
+
+
+@jitable
 def _slipping(a, w, a1, a2, margin, quantum):
     """Does a rim of mean acceleration a [m/s^2] and speed w [m/s] outrun the rolling bound
     of the two torques that may have acted (rolling accelerations a1, a2)?"""
@@ -240,10 +270,8 @@ def traction_observe(cp, tc, m):
             onset = max(onset, abs(tc[_T_CMD1 + 1]), abs(tc[_T_CMD2 + 1]))
         # never below `floor`: the least the robot is assumed to push on any floor it drives on
         limit = max(min(limit, cp.tc_cut * onset), cp.tc_floor * cp.torque_limit)
-    elif limit < cp.torque_limit:  # rises back; exactly the driver's limit once within 0.1 % of it
-        limit = limit + cp.tc_rise * (cp.torque_limit - limit) if np.isfinite(cp.torque_limit) else limit * (1.0 + cp.tc_rise)
-        if limit >= cp.torque_limit * (1.0 - 1e-3):
-            limit = cp.torque_limit
+    else:
+        limit = _risen(cp, limit)
     # the identification learns from the samples that rolled, while the rims turn
     ids = tc[16:28]  # _T_ID: numba slices a tuple with literal bounds only
     moving = 5.0 * cp.tc_quantum * ts  # [m/s], ten encoder counts of rim speed per sample

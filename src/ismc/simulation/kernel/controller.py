@@ -17,7 +17,7 @@ from numba import njit
 
 from ismc.control.command import MAX_PLAUSIBLE_SPEED, speed_command, torque_command_within, velocity_command
 from ismc.control.laws.base import output_errors
-from ismc.control.traction_control import traction_commit, traction_init, traction_observe
+from ismc.control.traction_control import rate_limit, traction_commit, traction_init, traction_observe
 
 # --- specialization (replaced in generated kernels) ---
 from ismc.simulation.kernel.flags import CMD_SPEED, CMD_TORQUE, COMMAND, law_commit, law_init, law_update
@@ -60,8 +60,10 @@ def controller_update(cp, st, cs, t, m, r):
     if COMMAND == CMD_TORQUE:
         cmd_r, cmd_l, ur, wr, scale = torque_command_within(cp, u1, u2, tc[6])
         cs_new = (cs[0], cs[1])
-    elif COMMAND == CMD_SPEED:
+    elif COMMAND == CMD_SPEED:  # the learned limit as the set-points' rate (a soft start)
+        u1, u2, tc, rate = rate_limit(cp, tc, u1, u2)
         cmd_r, cmd_l, vn, wn, ur, wr, scale = speed_command(cp, cs[0], cs[1], m[3], m[4], u1, u2)
+        scale *= rate
         cs_new = (vn, wn)
     else:  # CMD_VELOCITY: (u1, u2) is the law's (v, omega) set-point; commit gets the realized one
         cmd_r, cmd_l, ur, wr, scale = velocity_command(cp, u1, u2)
