@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/traction.md:
 
-    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco]
+    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed]
 
 1. Floors: koala-lab-traction at several mu, load shares and masses, the controller told nothing
    of the floor (the driver's limit alone) with traction control off and on, and told the true
@@ -137,6 +137,20 @@ def detector_table():
                   f"{np.max(rel[slip <= 0.01]):+.2f} |")
 
 
+def speed_table():
+    from ismc.experiments.scenarios import koala_lab_traction
+    print("| mu | law | told the floor (auto: off) | told nothing, off | told nothing, traction control |")
+    print("|---|---|---|---|---|")
+    for mu in (0.2, 0.35, 0.8):
+        for law in ("pid", "ismc", "discrete-ismc-fast"):
+            row = []
+            for limit, mode in (("traction", "auto"), ("driver", "off"), ("driver", "auto")):
+                cfg = paper_experiment(law, "koala-speed", limit, mode)
+                plant = dataclasses.replace(cfg.plant, traction=dataclasses.replace(koala_lab_traction().traction, mu=mu))
+                row.append(cell(errors(simulate(cfg.replace(plant=plant)))))
+            print(f"| {mu} | {law} | " + " | ".join(row) + " |", flush=True)
+
+
 CAMPAIGN = {"mu": (0.15, 0.9), "load_share": (0.33, 0.5), "mass": (2.52, 5.04), "coulomb": (0.0, 0.1)}
 
 
@@ -161,7 +175,11 @@ if __name__ == "__main__":
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--skip-mujoco", action="store_true")
+    ap.add_argument("--only", choices=("speed",), default=None, help="just one table")
     args = ap.parse_args()
+    if args.only == "speed":
+        speed_table()
+        raise SystemExit(0)
     print("### Floors\n")
     floors_table()
     if not args.skip_mujoco:
