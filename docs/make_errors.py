@@ -107,6 +107,17 @@ for name, bad in {"mu": [-0.8, "0.8"], "middle_share": [0.0, 0.6], "wheel_inerti
     for value in bad:
         api("Traction", f"{name}={value!r}", lambda n=name, v=value: Traction(**{n: v}))
 
+# --- the traction control (ismc.control.traction_control)
+from ismc.control.traction_control import TractionControl  # noqa: E402
+for name, bad in {"mode": ["maybe", True], "wheel_inertia": [-1e-3], "encoder_ppr": [0.0], "margin": [-1.0],
+                  "cut": [0.0, 1.5], "recovery": [0.0], "start": [0.0, 2.0], "floor": [-0.1], "id_margin": [-0.2],
+                  "id_samples": [0.0], "id_memory": [0.0]}.items():
+    for value in bad:
+        api("TractionControl", f"{name}={value!r}", lambda n=name, v=value: TractionControl(**{n: v}))
+api("vary", "load_share=0.7", lambda: __import__("ismc.experiments.parameters", fromlist=["vary"]).vary(
+    __import__("ismc.experiments.scenarios", fromlist=["paper_experiment"]).paper_experiment("ismc", "koala-lab-traction"),
+    {"load_share": 0.7}))
+
 # --- cross-field checks
 api("PID", "kd kp <= ki (unstable)", lambda: PID(kp=1.0, kd=1.0, ki=2.0))
 api("Line", "velocity 0", lambda: Line(velocity_x=0.0, velocity_y=0.0))
@@ -180,6 +191,9 @@ api("registry.module_named", "'ismcc'", lambda: module_named("ismcc"))
 # --- CLI
 out = str(TMP / "o")
 cli("ismc simulat", "simulat")
+cli("simulate --traction-control maybe", "simulate", "--traction-control", "maybe")
+cli("batch --vary load_share=0.2:0.7", "batch", "--runs", "2", "--controller", "ismc", "--scenario", "koala-lab-traction",
+    "--vary", "load_share=0.2:0.7", "--out", out + "-tc")
 cli("simulate --t-edn 3", "simulate", "--t-edn", "3")
 cli("simulate --controller ismcc", "simulate", "--controller", "ismcc")
 for extra in (["--transient", "10", "--t-end", "10"], ["--transient", "90"], ["--transient", "nan"],

@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/traction.md:
 
-    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed]
+    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed|told]
 
 1. Floors: koala-lab-traction at several mu, load shares and masses, the controller told nothing
    of the floor (the driver's limit alone) with traction control off and on, and told the true
@@ -155,14 +155,19 @@ CAMPAIGN = {"mu": (0.15, 0.9), "load_share": (0.33, 0.5), "mass": (2.52, 5.04), 
 
 
 def campaign_table(runs: int, ranges=None, title="", laws=("pid", "ismc", "super-twisting", "discrete-ismc",
-                                                            "discrete-ismc-fast")):
+                                                            "discrete-ismc-fast"), modes=("off", "on")):
     ranges = ranges or CAMPAIGN
     print(f"{title}| law | traction control | runs | p50 [cm] | p95 [cm] | max [cm] | diverged |")
     print("|---|---|---|---|---|---|---|")
     for law in laws:
-        for mode in ("off", "on"):
-            base = paper_experiment(law, "koala-lab-traction", torque_limit="driver", traction_control=mode)
+        for mode in modes:
+            base = paper_experiment(law, "koala-lab-traction", torque_limit="driver",
+                                    traction_control="off" if mode == "told the grip" else mode)
             cfgs = draw_configs(base, ranges, runs, seed=11)
+            if mode == "told the grip":  # each run's floor given to its controller
+                cfgs = [c.replace(controller=dataclasses.replace(
+                    c.controller, traction_mu=c.plant.traction.mu, driven_share=c.plant.traction.middle_share))
+                    for c in cfgs]
             b = simulate_batch(cfgs)
             e = 100 * b.metric(AFTER)
             ok = np.asarray(b.status) == "ok"
@@ -175,10 +180,17 @@ if __name__ == "__main__":
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--skip-mujoco", action="store_true")
-    ap.add_argument("--only", choices=("speed",), default=None, help="just one table")
+    ap.add_argument("--only", choices=("speed", "told"), default=None,
+                    help="just one table: the speed path, or the campaign told the grip")
     args = ap.parse_args()
     if args.only == "speed":
         speed_table()
+        raise SystemExit(0)
+    if args.only == "told":
+        for share in ((0.33, 0.5), (0.4, 0.5)):
+            campaign_table(args.runs, {**CAMPAIGN, "load_share": share}, laws=("ismc", "discrete-ismc-fast"),
+                           modes=("told the grip",), title=f"load_share {share[0]}-{share[1]}:\n\n")
+            print()
         raise SystemExit(0)
     print("### Floors\n")
     floors_table()
