@@ -89,6 +89,12 @@ class Controller:
                 * min(n.wheel_radius_right, n.wheel_radius_left))
 
     @property
+    def traction_control_active(self) -> bool:
+        """Does the traction control act (`TractionControl.active`: its mode, whether the
+        controller is told the floor, and whether it has a torque limit to learn within)?"""
+        return self.traction_control.active(self.traction_mu > 0.0, self.wheel_torque_limit)
+
+    @property
     def wheel_torque_limit(self) -> float:
         """The limit the command stage keeps each wheel's torque within [N m]: the smaller of
         torque_limit and traction_torque_limit."""

@@ -125,7 +125,9 @@ def kernel_key(config) -> KernelKey:
         command=config.controller.command_mode,
         speed=p.speed_interface.enabled,
         traction=p.has_traction,
-        nominal=not any(switches(p).values()),
+        # a controller whose traction control acts runs in the switched kernel: the nominal
+        # kernel folds the traction control away, so a switched-off feature costs it nothing
+        nominal=not any(switches(p).values()) and not config.controller.traction_control_active,
     )
 
 

@@ -20,7 +20,7 @@ from ismc.control.laws.base import output_errors
 from ismc.control.traction_control import rate_limit, traction_commit, traction_init, traction_observe
 
 # --- specialization (replaced in generated kernels) ---
-from ismc.simulation.kernel.flags import CMD_SPEED, CMD_TORQUE, COMMAND, law_commit, law_init, law_update
+from ismc.simulation.kernel.flags import CMD_SPEED, CMD_TORQUE, COMMAND, NOMINAL, law_commit, law_init, law_update
 # --- end specialization ---
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")  # inlined into the controller: shared trig and errors fold
@@ -49,7 +49,8 @@ def controller_update(cp, st, cs, t, m, r):
     torque robots the traction control (`ismc.control.traction_control`) sees the measurement
     first: the law gets the bridged one, and the torques keep within the learned limit."""
     tc = cs[2:]
-    if COMMAND == CMD_TORQUE and plausible(cp, m):
+    # a NOMINAL kernel never runs an acting traction control (`packing.kernel_key`): folded away
+    if not NOMINAL and COMMAND == CMD_TORQUE and plausible(cp, m):
         m, slip_r, slip_l, bridged, tc = traction_observe(cp, tc, m)
     else:
         slip_r = 0.0
@@ -58,10 +59,13 @@ def controller_update(cp, st, cs, t, m, r):
     e1, e2, _, _ = output_errors(cp.lookahead, m, r)
     u1, u2, s1, s2, z1, z2, gain = law_update(cp, st, t, m, r)
     if COMMAND == CMD_TORQUE:
-        cmd_r, cmd_l, ur, wr, scale = torque_command_within(cp, u1, u2, tc[6])
+        cmd_r, cmd_l, ur, wr, scale = torque_command_within(cp, u1, u2, cp.torque_limit if NOMINAL else tc[6])
         cs_new = (cs[0], cs[1])
     elif COMMAND == CMD_SPEED:  # the learned limit as the set-points' rate (a soft start)
-        u1, u2, tc, rate = rate_limit(cp, tc, u1, u2)
+        if NOMINAL:
+            rate = 1.0
+        else:
+            u1, u2, tc, rate = rate_limit(cp, tc, u1, u2)
         cmd_r, cmd_l, vn, wn, ur, wr, scale = speed_command(cp, cs[0], cs[1], m[3], m[4], u1, u2)
         scale *= rate
         cs_new = (vn, wn)
@@ -78,7 +82,7 @@ def controller_update(cp, st, cs, t, m, r):
         if COMMAND != CMD_TORQUE:
             cs_new = (0.0, 0.0)
         safe_stop = 1.0
-    if COMMAND == CMD_TORQUE:
+    if not NOMINAL and COMMAND == CMD_TORQUE:
         tc = traction_commit(tc, cmd_r, cmd_l)
     return cmd_r, cmd_l, st, cs_new + tc, (e1, e2, s1, s2, z1, z2, 1.0 if saturated else 0.0, gain, safe_stop,
                                            slip_r, slip_l, bridged, tc[6], m[0], m[1], m[2], m[3], m[4])
