@@ -321,3 +321,19 @@ def test_slippery_speed_robot_told_nothing_within_a_centimetre():
         plant = dataclasses.replace(cfg.plant, traction=dataclasses.replace(koala_lab_traction().traction, mu=0.2))
         e[tc] = simulate(cfg.replace(plant=plant), record=False).kernel_metrics["max_error_after_transient_m"]
     assert e["auto"] <= 0.01 < 0.05 < e["off"]
+
+
+def test_reproduce_door_records_the_mode(tmp_path):
+    """`ismc reproduce --torque-limit driver --traction-control on`: the runs use it (each run's
+    stored config says so) and metrics.json names the mode and the command that made it."""
+    import json
+    from ismc.io.store import load_result
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--torque-limit", "driver", "--traction-control", "on", "--t-end", "2",
+                 "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["traction_control"] == "on" and "--traction-control on" in metrics["command"]
+    stored = load_result(out / "results" / "ismc")
+    assert stored.config.controller.traction_control.mode == "on"
+    assert stored.config.controller.traction_mu == 0.0
+    assert (stored.traction_limit < LIMIT).any()  # the soft start acted
