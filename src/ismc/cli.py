@@ -122,13 +122,7 @@ def _parser() -> argparse.ArgumentParser:
                           "ball casters (needs ismc[mujoco]; the controller's traction model is then the "
                           "MJCF's) (default: %(default)s)")
     sim.add_argument("--mu", type=_mu, default=None, metavar="MU", help=_MU_HELP)
-    sim.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
-                     help="keep each wheel within the floor's grip as the controller models it, or "
-                          "the driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
-    sim.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
-                     help="the controller's own slip detection, torque cut and bridged odometry "
-                          "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
-                          "--torque-limit driver (default: %(default)s)")
+    batch_cli.add_floor_options(sim)
     sim.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of samples (default: the reference's length)")
     sim.add_argument("--transient", type=_positive_float, default=None, metavar="S",
@@ -155,13 +149,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="the compiled analytic plant, the MuJoCo Koala, or the MuJoCo two-wheel robot with "
                           "ball casters (needs ismc[mujoco]) (default: %(default)s)")
     rep.add_argument("--mu", type=_mu, default=None, metavar="MU", help=_MU_HELP)
-    rep.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
-                     help="keep each wheel within the floor's grip as the controller models it, or "
-                          "the driver's limit alone (default: %(default)s)")
-    rep.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
-                     help="the controllers' own slip detection, torque cut and bridged odometry "
-                          "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
-                          "--torque-limit driver (default: %(default)s)")
+    batch_cli.add_floor_options(rep)
     rep.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                      help="run length [s], a whole number of Ts (default: the paper's 80 s)")
     rep.add_argument("--transient", type=_positive_float, default=None, metavar="S",

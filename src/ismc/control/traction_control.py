@@ -55,17 +55,19 @@ the measurement passes unchanged.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
-
-import numpy as np
+from typing import Annotated, Literal, get_args
 
 from ismc._jit import jitable
+from ismc.models.layers.sensors import odometry_step
 from ismc.schema import Allowed, Field, NonNegative, Positive, params
 
-__all__ = ["TractionControl", "N_TRACTION", "TRACTION_LIMIT", "traction_init", "traction_observe", "traction_commit",
-           "rolling_accel", "rigid_apply"]
+__all__ = ["TractionControl", "MODES", "N_TRACTION", "TRACTION_LIMIT", "traction_init", "traction_observe",
+           "traction_commit", "rate_limit", "rolling_accel", "rigid_apply"]
 
 Cut = Annotated[float, Field(gt=0, le=1), Allowed("in (0, 1]")]
+Mode = Literal["auto", "on", "off"]
+#: The modes, for the doors that offer them (CLI choices, `paper_controller`).
+MODES = get_args(Mode)
 
 #: Width of the traction state carried in the controller's command state, in this order:
 #: previous rim speeds (2), the last two commands (4), the learned limit, the rigid motion
@@ -94,7 +96,7 @@ class TractionControl:
     than its identified rolling response a rim may accelerate; id_samples [-]: the rolling
     samples the identification needs before it is used; id_memory [s]: its forgetting time."""
 
-    mode: Literal["auto", "on", "off"] = "auto"
+    mode: Mode = "auto"
     wheel_inertia: NonNegative = 1e-3      # J [kg m^2]
     encoder_ppr: Positive = 5850.0          # [pulses / turn]
     margin: NonNegative = 1.0               # [-]
@@ -115,20 +117,15 @@ class TractionControl:
             return False
         return self.mode == "on" or (self.mode == "auto" and not told)
 
-    def record_fields(self, ts: float, wheel_radius: float, told: bool, torque_limit: float) -> dict[str, float]:
-        """The controller record's tc_* fields for sample period ts [s], nominal radius [m],
-        whether the controller is told the floor and its torque limit [N m] (see `active`)."""
+    def record_fields(self, ts: float, wheel_radius: float, active: bool) -> dict[str, float]:
+        """The controller record's tc_* fields for sample period ts [s] and nominal radius [m];
+        `active`: whether it acts (`active`, as `Controller.traction_control_active` asks it)."""
         quantum = 2.0 * (2.0 * math.pi * wheel_radius / self.encoder_ppr) / (ts * ts)
-        return {"tc_on": 1.0 if self.active(told, torque_limit) else 0.0, "tc_inertia": self.wheel_inertia,
+        return {"tc_on": 1.0 if active else 0.0, "tc_inertia": self.wheel_inertia,
                 "tc_margin": self.margin, "tc_quantum": quantum, "tc_cut": self.cut,
                 "tc_rise": min(1.0, ts / self.recovery), "tc_start": self.start, "tc_floor": self.floor,
                 "tc_id_margin": self.id_margin, "tc_id_samples": self.id_samples,
                 "tc_forget": math.exp(-ts / self.id_memory)}
-
-
-#: The controller record's traction-control fields, after the law's (`record_fields`).
-TC_FIELDS = ("tc_on", "tc_inertia", "tc_margin", "tc_quantum", "tc_cut", "tc_rise", "tc_start", "tc_floor", "tc_id_margin",
-             "tc_id_samples", "tc_forget")
 
 
 @jitable
@@ -153,9 +150,8 @@ def rate_limit(cp, tc, u1, u2):
     -> (u1, u2 scaled, new traction state with the limit risen one sample, scale in (0, 1])."""
     if cp.tc_on == 0.0:
         return u1, u2, tc, 1.0
-    r = 0.5 * (cp.wheel_radius_right + cp.wheel_radius_left)
     limit = _risen(cp, tc[_T_LIMIT])
-    a_max = r * limit / (0.5 * cp.mass * r * r + cp.tc_inertia)
+    a_max = rolling_accel(cp, limit, limit)[0]  # both wheels at the limit: straight ahead
     half = 0.5 * cp.axle_length
     peak = max(abs(u1 + half * u2), abs(u1 - half * u2))
     scale = a_max / peak if peak > a_max else 1.0
@@ -195,9 +191,19 @@ def rigid_apply(delta, tx, ty, x, y, theta):
 
 
 @jitable
+def rigid_between(x, y, theta, mx, my, mtheta):
+    """The rigid motion (delta [rad], tx, ty [m]) that takes the pose (mx, my, mtheta) to
+    (x, y, theta): the inverse of `rigid_apply`."""
+    delta = theta - mtheta
+    c = math.cos(delta)
+    s = math.sin(delta)
+    return delta, x - (c * mx - s * my), y - (s * mx + c * my)
+
+
+@jitable
 def traction_init(cp, m):
     """The traction state at the first sample: rims at the measured velocity, no command yet,
-    the learned limit at the driver's, the identity motion."""
+    the learned limit at `start` times the driver's (the driver's when off), the identity motion."""
     half = 0.5 * cp.axle_length
     wr = m[3] + half * m[4]
     wl = m[3] - half * m[4]
@@ -303,23 +309,12 @@ def traction_observe(cp, tc, m):
             pl = g_l * pl + s_l * c_l
         er = tc[_T_EST_RIM] + ts * pr if sr else wr
         el = tc[_T_EST_RIM + 1] + ts * pl if sl else wl
-        v = 0.5 * (er + el)
-        w = (er - el) / cp.axle_length
-        th0 = tc[_T_POSE + 2]
-        ds = v * ts
-        dth = w * ts
-        mid = th0 + 0.5 * dth
-        x = tc[_T_POSE] + ds * math.cos(mid)
-        y = tc[_T_POSE + 1] + ds * math.sin(mid)
-        th = th0 + dth
+        x, y, th, _, _ = odometry_step(tc[_T_POSE], tc[_T_POSE + 1], tc[_T_POSE + 2], er * ts, el * ts,
+                                       cp.axle_length)
         # the motion that takes the encoder odometry's pose to this one
-        delta = th - m[2]
-        c = math.cos(delta)
-        sn = math.sin(delta)
-        tx = x - (c * m[0] - sn * m[1])
-        ty = y - (sn * m[0] + c * m[1])
+        delta, tx, ty = rigid_between(x, y, th, m[0], m[1], m[2])
         moved = 1.0
-        seen = (x, y, th, v, w)
+        seen = (x, y, th, 0.5 * (er + el), (er - el) / cp.axle_length)
         bridged = 1.0
         est_r = er
         est_l = el

@@ -35,6 +35,22 @@ SUMMARY_METRICS = ("max_error_m", "max_error_after_transient_m")
 PERCENTILES = (5, 50, 95)
 
 
+def add_floor_options(parser) -> None:
+    """--torque-limit and --traction-control: what the controller knows of the floor, and whether
+    it finds it out itself (`paper_experiment`'s torque_limit and traction_control). Shared by
+    simulate, reproduce and batch."""
+    from ismc.control.traction_control import MODES
+    from ismc.experiments.scenarios import TORQUE_LIMITS
+
+    parser.add_argument("--torque-limit", choices=TORQUE_LIMITS, default="traction",
+                        help="keep each wheel within the floor's grip as the controller models it, or the "
+                             "driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
+    parser.add_argument("--traction-control", choices=MODES, default="auto",
+                        help="the controller's own slip detection, torque cut and bridged odometry "
+                             "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
+                             "--torque-limit driver (default: %(default)s)")
+
+
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the options of `ismc batch` to `parser`."""
     from ismc.experiments.scenarios import SCENARIOS
@@ -56,13 +72,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
                              "Names: " + ", ".join(PARAMETERS) + ", or law.FIELD for any numeric "
                              "field of the law, dotted for a nested one (law.gain, law.pid.kp; a "
                              "wrong one lists the law's fields)")
-    parser.add_argument("--torque-limit", choices=("traction", "driver"), default="traction",
-                        help="keep each wheel within the floor's grip as the controller models it, or the "
-                             "driver's limit alone: the controller told nothing of the floor (default: %(default)s)")
-    parser.add_argument("--traction-control", choices=("auto", "on", "off"), default="auto",
-                        help="the controller's own slip detection, torque cut and bridged odometry "
-                             "(docs/traction.md); auto: on when the controller is told nothing of the floor, "
-                          "--torque-limit driver (default: %(default)s)")
+    add_floor_options(parser)
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--t-end", type=float, default=None, metavar="S",

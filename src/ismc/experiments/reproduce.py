@@ -71,9 +71,8 @@ def configs(scenario: str, *, t_end: float | None = None, transient_s: float | N
                                   else check_window(transient_s, end))
     except ParameterError as exc:  # the path lets an experiment file point at the key's line
         raise ParameterError(str(exc), path=("transient_s",)) from None
-    return {"pid": paper_experiment("pid", scenario, torque_limit, traction_control, speed_lead=speed_lead, **changes),
-            "ismc": paper_experiment("ismc", scenario, torque_limit, traction_control, speed_lead=speed_lead, **changes),
-            "ismc_sign": paper_experiment("ismc-sign", scenario, torque_limit, traction_control, speed_lead=speed_lead, **changes)}
+    return {name: paper_experiment(law, scenario, torque_limit, traction_control, speed_lead=speed_lead, **changes)
+            for name, law in (("pid", "pid"), ("ismc", "ismc"), ("ismc_sign", "ismc-sign"))}
 
 
 def sliding_regained(result) -> tuple[float, float]:

@@ -17,7 +17,7 @@ from ismc.control import registry
 from ismc.control.controller import Controller
 from ismc.control.laws.ismc import ISMC
 from ismc.control.laws.pid import PID
-from ismc.control.traction_control import TractionControl
+from ismc.control.traction_control import MODES, TractionControl
 from ismc.errors import ParameterError, check_choice
 from ismc.models.layers import Actuator, Friction, Link, Sensors, SpeedInterface, Traction
 from ismc.models.plant import Plant
@@ -136,7 +136,7 @@ def paper_controller(name: str, scenario: str = "koala-lab", torque_limit: str =
     commands = registry.commands(name)
     check_choice("scenario", scenario, tuple(SCENARIOS))
     check_choice("torque_limit", torque_limit, TORQUE_LIMITS)
-    check_choice("traction_control", traction_control, ("auto", "on", "off"))
+    check_choice("traction_control", traction_control, MODES)
     plant = SCENARIOS[scenario]()
     speed = plant.speed_interface.enabled
     if not speed and "torque" not in commands:

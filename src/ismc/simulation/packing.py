@@ -216,8 +216,7 @@ def _controller_scalars(ctrl, ts: float) -> dict[str, float]:
                                       n.wheel_radius_left, n.axle_length, ctrl.wheel_torque_limit,
                                       ctrl.speed_limit, ctrl.speed_lead, ctrl.speed_anchor)))
     common.update(ctrl.traction_control.record_fields(ts, 0.5 * (n.wheel_radius_right + n.wheel_radius_left),
-                                                      told=ctrl.traction_mu > 0.0,
-                                                      torque_limit=ctrl.wheel_torque_limit))
+                                                      active=ctrl.traction_control_active))
     law = _numeric_fields(ctrl.law)
     clash = set(law) & set(common)
     if clash:

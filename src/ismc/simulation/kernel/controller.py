@@ -49,8 +49,9 @@ def controller_update(cp, st, cs, t, m, r):
     torque robots the traction control (`ismc.control.traction_control`) sees the measurement
     first: the law gets the bridged one, and the torques keep within the learned limit."""
     tc = cs[2:]
+    usable = plausible(cp, m)
     # a NOMINAL kernel never runs an acting traction control (`packing.kernel_key`): folded away
-    if not NOMINAL and COMMAND == CMD_TORQUE and plausible(cp, m):
+    if not NOMINAL and COMMAND == CMD_TORQUE and usable:
         m, slip_r, slip_l, bridged, tc = traction_observe(cp, tc, m)
     else:
         slip_r = 0.0
@@ -73,7 +74,7 @@ def controller_update(cp, st, cs, t, m, r):
         cmd_r, cmd_l, ur, wr, scale = velocity_command(cp, u1, u2)
         cs_new = (ur, wr)
     saturated = scale < 1.0
-    if plausible(cp, m) and np.isfinite(cmd_r) and np.isfinite(cmd_l) and np.isfinite(ur) and np.isfinite(wr):
+    if usable and np.isfinite(cmd_r) and np.isfinite(cmd_l) and np.isfinite(ur) and np.isfinite(wr):
         st = law_commit(cp, st, t, m, r, saturated, ur, wr)
         safe_stop = 0.0
     else:  # a safe stop: no torque, or speed set-points of zero

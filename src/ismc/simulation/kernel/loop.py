@@ -106,14 +106,14 @@ def run_one(pp, cp, rp, x0, n_samples, substeps, ticks, seed, window_start, max_
             slot = k % (delay + 1)
             for i in range(N_MEAS):
                 buf[slot, i] = meas[i]
-            row_seen = buf[(k - delay) % (delay + 1)] if k >= delay else buf[0]
-            seen = (row_seen[0], row_seen[1], row_seen[2], row_seen[3], row_seen[4])
+            row_sensed = buf[(k - delay) % (delay + 1)] if k >= delay else buf[0]
+            sensed = (row_sensed[0], row_sensed[1], row_sensed[2], row_sensed[3], row_sensed[4])
         else:
-            seen = meas
+            sensed = meas
         ref = evaluate_reference(ref_kind, rp, t)
         if k == 0:
-            st, cs = controller_init(cp, t, seen, ref)
-        cmd_r, cmd_l, st, cs, info = controller_update(cp, st, cs, t, seen, ref)
+            st, cs = controller_init(cp, t, sensed, ref)
+        cmd_r, cmd_l, st, cs, info = controller_update(cp, st, cs, t, sensed, ref)
         if speed_mode != SPEED_OFF:
             cmd_r = quantize_speed(cmd_r, unit, max_units) * unit
             cmd_l = quantize_speed(cmd_l, unit, max_units) * unit
@@ -151,7 +151,7 @@ def run_one(pp, cp, rp, x0, n_samples, substeps, ticks, seed, window_start, max_
             row[R_S] = info[2]
             row[R_S + 1] = info[3]
             for i in range(N_MEAS):
-                row[R_MEAS + i] = seen[i]
+                row[R_MEAS + i] = sensed[i]
                 row[R_SEEN + i] = info[13 + i]
             row[R_SAT] = info[6]
             row[R_GAIN] = info[7]
