@@ -52,6 +52,7 @@ import numpy as np
 
 from ismc.errors import ParameterError, fmt_value
 from ismc.schema import NonNegative, Positive, field_error, params
+from ismc.simulation.layout import X_PHI_L, X_PHI_R
 
 __all__ = ["RampSettings", "Identification", "SimulatedRobot", "PortRobot", "identify", "fit_ramp_lag",
            "lead_seconds", "MAX_LEAD", "SUFFIXES"]
@@ -399,8 +400,8 @@ class SimulatedRobot:
         if self._emu is not None:
             left, right = self._emu.counters()
         else:
-            left = int(self._pulses(self._x[6], self._ppr))
-            right = int(self._pulses(self._x[5], self._ppr))
+            left = int(self._pulses(self._x[X_PHI_L], self._ppr))
+            right = int(self._pulses(self._x[X_PHI_R], self._ppr))
         return self.t, left, right
 
     def wait_until(self, t: float) -> None:
