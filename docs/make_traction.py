@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/traction.md:
 
-    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed|told]
+    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed|told|demand]
 
 1. Floors: koala-lab-traction at several mu, load shares and masses, the controller told nothing
    of the floor (the driver's limit alone) with traction control off and on, and told the true
@@ -10,6 +10,9 @@
    acceleration against it at the samples the wheels really slip, and its largest value on
    plants that never slip (koala-lab, the campaign's masses), traction control off.
 4. The campaign of issue 17 per law, traction control off and on.
+5. What the campaign's reference demands of each of its robots (`--only demand`): the motor torque
+   and tread force that exact tracking needs, against the driver's limit and the floor's grip,
+   and each law's error by the turning resistance it meets.
 Prints markdown; every number comes from the simulator.
 """
 from __future__ import annotations
@@ -22,6 +25,7 @@ import numpy as np
 from ismc.control.traction_control import TractionControl
 from ismc.experiments.parameters import draw_configs
 from ismc.experiments.scenarios import paper_experiment
+from ismc.models.layers.friction import friction_torque
 from ismc.simulation import layout as L
 from ismc.simulation.batch import simulate_batch
 from ismc.simulation.simulate import simulate
@@ -175,16 +179,103 @@ def campaign_table(runs: int, ranges=None, title="", laws=("pid", "ismc", "super
                   f"{np.max(e[ok]):.2f} | {int((~ok).sum())} |", flush=True)
 
 
+def tracking_motion(reference, lookahead: float, t_end: float, dt: float = 2e-3):
+    """(t, v, omega): the body motion that keeps the output point B exactly on y_d. The heading's
+    zero dynamics theta' = (-sin theta y_d1' + cos theta y_d2') / L are integrated by RK4 from the
+    reference's tangent at t = 0; v = cos theta y_d1' + sin theta y_d2', omega = theta'."""
+    t = np.arange(0.0, t_end + dt / 2, dt)
+    _, yd1, _ = reference.evaluate(t)
+    half = reference.evaluate(t[:-1] + dt / 2)[1]
+
+    def f(d, th):
+        return (-np.sin(th) * d[0] + np.cos(th) * d[1]) / lookahead
+
+    th = np.empty_like(t)
+    th[0] = np.arctan2(yd1[0, 1], yd1[0, 0])
+    for k in range(len(t) - 1):
+        x = th[k]
+        k1 = f(yd1[k], x)
+        k2 = f(half[k], x + dt / 2 * k1)
+        k3 = f(half[k], x + dt / 2 * k2)
+        k4 = f(yd1[k + 1], x + dt * k3)
+        th[k + 1] = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return t, np.cos(th) * yd1[:, 0] + np.sin(th) * yd1[:, 1], f(yd1.T, th)
+
+
+def demand(plant, motion, window=(40.0, 80.0)):
+    """(peak |motor torque| / available torque, peak |tread force| / grip) over `window` [s], the
+    larger of the two sides, for the plant to follow `motion` exactly. Per side (+ right, - left):
+    F = m v' / 2 +- (I omega' + 4 mu N_o a q) / D (the traction layer's body equations, with its
+    turning resistance), tau = R F + J phi'' + friction(phi'), available min(limit, envelope)."""
+    t, v, w = motion
+    r, tr, fr, ac = plant.robot, plant.traction, plant.friction, plant.actuator
+    m, axle = r.mass, r.axle_length
+    n_mid, n_out = tr.middle_share * m * tr.gravity, tr.outer_share * m * tr.gravity
+    dv, dw = np.gradient(v, t), np.gradient(w, t)
+    root = np.hypot(tr.arm * w, tr.slip_speed)
+    turn = 4.0 * tr.mu * n_out * tr.arm * (tr.arm * w / root)
+    grip = tr.mu * n_mid + 2.0 * tr.mu * n_out * tr.slip_speed / root
+    sel = (t >= window[0]) & (t <= window[1])
+    torque, force = 0.0, 0.0
+    for sign, radius, coulomb, viscous in ((1.0, r.wheel_radius_right, fr.coulomb_right, fr.viscous_right),
+                                           (-1.0, r.wheel_radius_left, fr.coulomb_left, fr.viscous_left)):
+        f_side = 0.5 * m * dv + sign * (r.inertia * dw + turn) / axle
+        spin, spin_rate = (v + sign * 0.5 * axle * w) / radius, (dv + sign * 0.5 * axle * dw) / radius
+        tau = radius * f_side + tr.wheel_inertia * spin_rate + friction_torque(spin, coulomb, viscous,
+                                                                                fr.smoothing_speed)
+        up = np.minimum(ac.torque_limit, ac.stall_torque * (1.0 - spin / ac.no_load_speed))
+        down = np.minimum(ac.torque_limit, ac.stall_torque * (1.0 + spin / ac.no_load_speed))
+        torque = max(torque, float(np.max(np.abs(tau[sel]) / np.where(tau >= 0, up, down)[sel])))
+        force = max(force, float(np.max(np.abs(f_side[sel]) / grip[sel])))
+    return torque, force
+
+
+def demand_table(runs: int, laws=("ismc", "discrete-ismc-fast", "adaptive-ismc")):
+    """The campaign's robots by the turning resistance 4 mu N_o a they meet: what exact tracking
+    demands of them, and each law's p50 / p95 error after 40 s there (told nothing, mode auto)."""
+    base = paper_experiment(laws[0], "koala-lab-traction", torque_limit="driver")
+    motion = tracking_motion(base.reference, base.controller.lookahead, base.t_end)
+    cfgs = draw_configs(base, CAMPAIGN, runs, seed=11)
+    need = np.array([demand(c.plant, motion) for c in cfgs])
+    turn = np.array([4 * c.plant.traction.mu * c.plant.traction.outer_share * c.plant.robot.mass
+                     * c.plant.traction.gravity * c.plant.traction.arm for c in cfgs])
+    errs = {}
+    for law in laws:
+        b = simulate_batch(draw_configs(paper_experiment(law, "koala-lab-traction", torque_limit="driver"),
+                                        CAMPAIGN, runs, seed=11))
+        ok = np.asarray(b.status) == "ok"
+        errs[law] = np.where(ok, 100 * b.metric(AFTER), np.inf)
+    print(f"Of the {runs} robots, {int((need > 1).any(axis=1).sum())} would need more torque than the driver "
+          f"gives or more force than the floor grips to track the eight exactly after 40 s; the largest "
+          f"demands are {need[:, 0].max():.2f} of the available torque and {need[:, 1].max():.2f} of the grip.\n")
+    print("| turning resistance [N m] | runs | peak torque / available | peak force / grip | "
+          + " | ".join(f"{law} p50 / p95 [cm]" for law in laws) + " |")
+    print("|---|---|---|---|" + "---|" * len(laws))
+    for lo, hi in ((0.0, 0.25), (0.25, 0.5), (0.5, 1.0), (1.0, np.inf)):
+        s = (turn >= lo) & (turn < hi)
+        if not s.any():
+            continue
+        cells = " | ".join(f"{np.percentile(errs[law][s], 50):.2f} / {np.percentile(errs[law][s], 95):.2f}"
+                           for law in laws)
+        span = f"{lo:g}-{hi:g}" if np.isfinite(hi) else f">= {lo:g}"
+        print(f"| {span} | {int(s.sum())} | {need[s, 0].max():.2f} | {need[s, 1].max():.2f} | {cells} |")
+    print("\nAll runs: " + ", ".join(f"{law} p50 {np.percentile(e, 50):.2f} / p95 {np.percentile(e, 95):.2f} cm"
+                                   for law, e in errs.items()) + ".")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--skip-mujoco", action="store_true")
-    ap.add_argument("--only", choices=("speed", "told"), default=None,
-                    help="just one table: the speed path, or the campaign told the grip")
+    ap.add_argument("--only", choices=("speed", "told", "demand"), default=None,
+                    help="just one table: the speed path, the campaign told the grip, or its demands")
     args = ap.parse_args()
     if args.only == "speed":
         speed_table()
+        raise SystemExit(0)
+    if args.only == "demand":
+        demand_table(args.runs)
         raise SystemExit(0)
     if args.only == "told":
         for share in ((0.33, 0.5), (0.4, 0.5)):
