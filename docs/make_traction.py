@@ -1,6 +1,6 @@
 """Regenerate the tables of docs/traction.md:
 
-    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed|told|demand]
+    python docs/make_traction.py [--runs 1000] [--skip-campaign] [--skip-mujoco] [--only speed|told|demand|laws]
 
 1. Floors: koala-lab-traction at several mu, load shares and masses, the controller told nothing
    of the floor (the driver's limit alone) with traction control off and on, and told the true
@@ -13,6 +13,7 @@
 5. What the campaign's reference demands of each of its robots (`--only demand`): the motor torque
    and tread force that exact tracking needs, against the driver's limit and the floor's grip,
    and each law's error by the turning resistance it meets.
+6. The campaign for every torque law of `ismc compare`'s default set (`--only laws`).
 Prints markdown; every number comes from the simulator.
 """
 from __future__ import annotations
@@ -23,6 +24,7 @@ import dataclasses
 import numpy as np
 
 from ismc.control.traction_control import TractionControl
+from ismc.experiments.compare import CompareSpec
 from ismc.experiments.parameters import draw_configs
 from ismc.experiments.scenarios import paper_experiment
 from ismc.models.layers.friction import friction_torque
@@ -268,11 +270,14 @@ if __name__ == "__main__":
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--skip-mujoco", action="store_true")
-    ap.add_argument("--only", choices=("speed", "told", "demand"), default=None,
-                    help="just one table: the speed path, the campaign told the grip, or its demands")
+    ap.add_argument("--only", choices=("speed", "told", "demand", "laws"), default=None,
+                    help="just one table: the speed path, the campaign told the grip, its demands, or every law")
     args = ap.parse_args()
     if args.only == "speed":
         speed_table()
+        raise SystemExit(0)
+    if args.only == "laws":
+        campaign_table(args.runs, laws=CompareSpec().laws)
         raise SystemExit(0)
     if args.only == "demand":
         demand_table(args.runs)
