@@ -2,17 +2,21 @@
 
 Per sample k, at the deadline t0 + k Ts (time.monotonic):
 
-1. ``H``: read the counters; odometry from the pulse increments (midpoint rule, as the
-   simulator's `measure`), velocities from the increments over Ts;
+1. read the counters (``H``; on a Koala 2.5 ``P``); odometry from the pulse increments
+   (midpoint rule, as the simulator's `measure`), velocities from the increments over Ts;
 2. the law: `StepController` (the simulator's own compiled `controller_update`) with
-   `Controller(command="speed")`: rim speeds [m/s] rounded to units of 4.5 mm/s;
+   `Controller(command="speed")`: rim speeds [m/s] rounded to the dialect's units (4.5 mm/s;
+   on a Koala 2.5 1.108 mm/s);
 3. ``D,l,r``: send them.
 
-Before the first sample the speed PID's gains the model assumes (koala-speed's firmware PID)
-are sent with ``A`` unless `DriveConfig.keep_gains`. Every `sensor_every` samples, after the
-``D``, the proximity sensors (``N``, if `stop_proximity` is set) and the battery (``M,0``, if
-`min_battery` is set) are read; a reading at or above the proximity threshold, or a battery
-below its minimum, stops the run.
+The robot's dialect (`DriveConfig.robot`, "koala" or "koala25") picks the letters, units,
+odometry geometry and the model (`ismc.hardware.robots.plant`); it must be the one the
+driver learnt at connect. Before the first sample the speed PID's gains the model assumes
+are sent (``A``; on a 2.5 ``H``) unless `DriveConfig.keep_gains`. Every `sensor_every`
+samples, after the ``D``, the obstacle sensors (pre-2.5: the infra-red ``N`` against
+`stop_proximity`; 2.5: the ultrasonic ``G`` against `stop_distance`) and the battery
+(``M,0``; 2.5: ``V``; against `min_battery`) are read, each if its threshold is set; an
+obstacle near or a battery low stops the run.
 
 The run stops the robot (``D,0,0`` verified by ``E`` read-back, `KoalaDriver.stop`) on any way
 out: the end, Ctrl-C (KeyboardInterrupt), SIGTERM (`Terminated`, raised by the CLI's handler),
@@ -56,7 +60,8 @@ class Terminated(BaseException):
 class Geometry:
     """What the odometry assumes of the robot: effective wheel radius [m] (5850 pulses of
     0.045 mm per turn: 41.9 mm), encoder pulses per turn, axle length [m] (K-Team's 0.32 m,
-    as koala-lab). Defaults: koala-lab's calibrated values."""
+    as koala-lab). Defaults: koala-lab's calibrated values; `Geometry.of("koala25")` the
+    Koala 2.5's (libkoala: 23400 pulses a turn of an 82.5-mm wheel, wheels 250 mm apart)."""
 
     wheel_radius: float = 0.0419        # effective R [m]
     ppr: int = P.PULSES_PER_TURN        # encoder pulses per wheel turn
@@ -67,6 +72,14 @@ class Geometry:
         check_int_range("ppr", self.ppr, 1, 10**9)
         check_positive("axle_length", self.axle_length)
 
+    @classmethod
+    def of(cls, robot: str) -> "Geometry":
+        """The geometry of the dialect `robot` ("koala": koala-lab's calibrated values)."""
+        d = P.dialect(robot)
+        if d is P.KOALA:
+            return cls()
+        return cls(wheel_radius=d.wheel_radius, ppr=d.pulses_per_turn, axle_length=d.axle_length)
+
 
 @dataclass(frozen=True, kw_only=True)
 class DriveConfig:
@@ -74,7 +87,11 @@ class DriveConfig:
     `ismc.experiments.scenarios`), the reference, horizon t_end [s] (a whole number of ts),
     ts [s], the tracking-error bound max_error [m] on the measured output error (the eight
     starts 0.9 m off: y(0) = (L, 0), y_d(0) = (1, 0)), and the number of missed deadlines
-    tolerated (miss_budget; one more stops the run)."""
+    tolerated (miss_budget; one more stops the run). robot: the dialect, "koala" (pre-2.5,
+    default) or "koala25"; geometry None: `Geometry.of(robot)`. Sensor thresholds, each None
+    to not read it: stop_proximity (pre-2.5 infra-red reading, 1..1023), stop_distance (2.5
+    ultrasonic distance [cm], 25..250: stop when a sensor reads less; its "< 25 cm" reading
+    counts as 0), min_battery [V]."""
 
     controller: str = "ismc"
     reference: Reference = dataclasses.field(default_factory=FigureEight)
@@ -82,14 +99,21 @@ class DriveConfig:
     ts: float = 0.05
     max_error: float = 1.5
     miss_budget: int = 10
-    geometry: Geometry = dataclasses.field(default_factory=Geometry)   # what the odometry assumes
+    geometry: Geometry | None = None    # what the odometry assumes; None: Geometry.of(robot)
     keep_gains: bool = False            # True: do not send A (keep the robot's speed PID gains)
     stop_proximity: int | None = None   # stop when a proximity reading is >= this (1..1023); None: not read
     min_battery: float | None = None    # [V] stop when the battery reads below this; None: not read
     sensor_every: int = 4               # read the sensors every this many samples
     speed_lead: float | None = None     # [s] the set-points' lead (ismc identify); None: the firmware's
+    robot: str = "koala"                # the dialect: "koala" (pre-2.5) or "koala25"
+    stop_distance: int | None = None    # [cm] 2.5: stop when an ultrasonic sensor reads less; None: not read
 
     def __post_init__(self):
+        P.dialect(self.robot)
+        if self.geometry is not None and not isinstance(self.geometry, Geometry):
+            raise ParameterError(f"geometry must be a Geometry or None, got {type(self.geometry).__name__}")
+        if self.stop_distance is not None:
+            check_int_range("stop_distance", self.stop_distance, 25, 250)
         if not isinstance(self.reference, Reference):
             raise ParameterError(f"reference must be a Reference, got {type(self.reference).__name__}")
         check_positive("max_error", self.max_error)
@@ -113,27 +137,41 @@ class DriveConfig:
         """Control periods in the run, t_end / ts."""
         return self.simulation_config().n_samples
 
+    @property
+    def dialect(self) -> P.Dialect:
+        """The robot's `protocol.Dialect`."""
+        return P.dialect(self.robot)
+
+    @property
+    def odometry_geometry(self) -> Geometry:
+        """`geometry`, or the robot's own when it is None."""
+        return Geometry.of(self.robot) if self.geometry is None else self.geometry
+
     def controller_config(self) -> Controller:
-        """The paper's controller on koala-speed's host side (set-points from the measured
-        velocity led by the firmware loop's ramp lag, or by speed_lead when given: an
-        identification of this robot, `ismc.control.identify`), bounded by what D can express."""
-        from ismc.experiments.scenarios import paper_controller
-        return dataclasses.replace(paper_controller(self.controller, "koala-speed", speed_lead=self.speed_lead),
-                                   speed_limit=P.MAX_UNITS * P.SPEED_UNIT)
+        """The paper's controller on the speed robot's host side (set-points from the measured
+        velocity led by the model's firmware loop's ramp lag, or by speed_lead when given: an
+        identification of this robot, `ismc.control.identify`), bounded by what D can express
+        in the dialect's units."""
+        from ismc.experiments.scenarios import paper_controller, speed_path
+        d = self.dialect
+        ctrl = paper_controller(self.controller, "koala-speed", speed_lead=self.speed_lead)
+        if d is not P.KOALA:  # the same law, on the 2.5 model's loop (its ramp lag) and units
+            ctrl = speed_path(ctrl, self.plant_model(), lead=self.speed_lead)
+        return dataclasses.replace(ctrl, speed_limit=d.max_units * d.speed_unit)
 
     def plant_model(self) -> Plant:
-        """The plant the run is rehearsed on (koala-speed: koala-lab behind the firmware speed
-        PID), with the odometry's geometry: stored in the result's config as the model, not a
-        measurement."""
-        from ismc.experiments.scenarios import koala_speed
-        lab = koala_speed()
-        g = self.geometry
+        """The plant the run is rehearsed on (`ismc.hardware.robots.plant`: for the pre-2.5
+        Koala koala-speed, koala-lab behind the firmware speed PID), with the odometry's
+        geometry: stored in the result's config as the model, not a measurement."""
+        from ismc.hardware.robots import plant
+        lab = plant(self.robot)
+        g = self.odometry_geometry
         robot = dataclasses.replace(lab.robot, wheel_radius_right=g.wheel_radius,
                                     wheel_radius_left=g.wheel_radius, axle_length=g.axle_length)
         return dataclasses.replace(lab, robot=robot, sensors=dataclasses.replace(lab.sensors, encoder_ppr=g.ppr))
 
     def speed_gains(self) -> tuple[int, int, int]:
-        """(Kp, Ki, Kd) of the model's firmware speed PID, the values sent with ``A``."""
+        """(Kp, Ki, Kd) of the model's firmware speed PID, the values sent with ``A`` (2.5: ``H``)."""
         si = self.plant_model().speed_interface
         return (int(si.fw_kp), int(si.fw_ki), int(si.fw_kd))
 
@@ -222,6 +260,10 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
     for a fault of the robot or the link, and always stops the robot (see the module doc).
     sink(k, row), if given, receives every sample's record row as soon as it is complete (a
     `recording.RecordStream` writes it to disk); an exception from it stops the run."""
+    d = getattr(driver, "dialect", P.KOALA)
+    if d.name != config.robot:
+        raise ParameterError(f"the driver speaks the {d.title} dialect ({d.name}) but the run is "
+                             f"configured for robot {config.robot!r}: give DriveConfig(robot={d.name!r})")
     n = config.n_samples
     ts = config.ts
     ctrl = config.controller_config()
@@ -239,7 +281,7 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
         if not config.keep_gains:
             driver.set_speed_gains(*config.speed_gains())
         driver.reset_counters()
-        odo = Odometry(config.geometry, driver.read_counters())
+        odo = Odometry(config.odometry_geometry, driver.read_counters())
         state = None
         t0 = clock() + ts  # first sample one period from now
         for k in range(n + 1):
@@ -258,11 +300,12 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
             if state is None:
                 state = stepper.init(t, meas)
             cmd, state, info = stepper.update(t, meas, state)
-            units = [P.clip_units(P.speed_to_units(float(c)))[0] for c in cmd]  # (right, left)
+            units = [P.clip_units(P.speed_to_units(float(c), d.speed_unit), d.max_units)[0]
+                     for c in cmd]  # (right, left)
             t_c = clock()
             row = rec[k]
             row[L.R_T] = t
-            row[L.R_CMD:L.R_CMD + 2] = [u * P.SPEED_UNIT for u in units]
+            row[L.R_CMD:L.R_CMD + 2] = [u * d.speed_unit for u in units]
             yd, _, _ = config.reference.evaluate(t)
             row[L.R_YD:L.R_YD + 2] = yd
             row[L.R_E:L.R_E + 2] = info["e"]
@@ -317,8 +360,18 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
 
 
 def _check_sensors(driver, config: DriveConfig, t: float) -> None:
-    """Read N and M,0 as configured; a stop (_Stop) if an obstacle is near or the battery low."""
-    if config.stop_proximity is not None:
+    """Read the obstacle sensors and the battery as configured; a stop (_Stop) if an obstacle
+    is near or the battery low."""
+    if config.robot == "koala25" and config.stop_distance is not None:
+        dist = driver.read_distances()
+        seen = [(v, i) for i, v in enumerate(dist) if v < 1000]  # 1000 nothing seen, 2000 disabled
+        if seen:
+            v, i = min(seen)
+            if v < config.stop_distance:
+                near = "under 25 cm" if v == 0 else f"{v} cm"
+                raise _Stop("obstacle", f"ultrasonic sensor {i + 1} reads {near} at t = {t:.2f} s, "
+                            f"nearer than the threshold {config.stop_distance} cm (--stop-distance)")
+    if config.robot == "koala" and config.stop_proximity is not None:
         prox = driver.read_proximity()
         i = int(np.argmax(prox))
         if prox[i] >= config.stop_proximity:
@@ -343,21 +396,25 @@ def _stats(a: np.ndarray) -> dict:
 def _timing_report(tim, misses, done, ts, driver, config, started) -> dict:
     exch = tim["h_s"] + tim["d_s"]
     baud = getattr(driver, "baud", None)
+    d = config.dialect
+    bits = d.bits_per_char
+    read = d.letters["read_counters"]
     # from the robot executing H (its last command byte in) to it holding the new D set-point
     # (its last command byte in): the exchanges minus the H command's and the D reply's line time
-    latency = (exch + tim["compute_s"] - P.frame_time(len(b"H\n") + len(b"d\r\n"), baud)
+    latency = (exch + tim["compute_s"] - P.frame_time(len(d.command(read)) + len(d.reply("D")), baud, bits)
                if baud else exch * np.nan)
     # line time of one sample's exchanges at this baud (typical reply lengths of this run)
     line = None
     if getattr(driver, "transcript", None):
-        hs = [(s, r) for _, s, r, _ in driver.transcript if s.startswith(b"H")]
+        hs = [(s, r) for _, s, r, _ in driver.transcript if s.startswith(read.encode())]
         ds = [(s, r) for _, s, r, _ in driver.transcript if s.startswith(b"D")]
         if hs and ds:
-            line = float(np.median([P.exchange_time(s, r, driver.baud) for s, r in hs]) +
-                         np.median([P.exchange_time(s, r, driver.baud) for s, r in ds]))
+            line = float(np.median([P.exchange_time(s, r, driver.baud, bits) for s, r in hs]) +
+                         np.median([P.exchange_time(s, r, driver.baud, bits) for s, r in ds]))
     return {
         "ts_s": ts,
         "baud": baud,
+        "robot": d.name,
         "started": started,
         "samples_done": done,
         "definitions": {
@@ -370,7 +427,8 @@ def _timing_report(tim, misses, done, ts, driver, config, started) -> dict:
             "latency_s": "from the robot reading its counters (H) to it taking the new speeds (D): "
                          "h_s + compute_s + d_s minus the line time of 'H\\n' and 'd\\r\\n'; the "
                          "simulator's Link.command_latency",
-            "line_time_s": "8-N-2 line time of a typical H + D exchange at this baud, the floor of exchange_s",
+            "line_time_s": "line time (8-N-2; Koala 2.5: 8-N-1) of a typical H (2.5: P) + D exchange "
+                           "at this baud, the floor of exchange_s",
             "missed": "samples whose D exchange ended after the next deadline",
         },
         "line_time_s": line,
@@ -413,7 +471,7 @@ def save_drive(run: DriveRun, directory) -> None:
         "record_provenance": {
             "state columns (x ... tau_l)": "NaN: the true state of a real robot is not known",
             "y1, y2, e1, e2": "measured: from odometry, what the controller saw",
-            "cmd_r, cmd_l": "the rim speeds sent, whole units of 4.5 mm/s, in m/s",
+            "cmd_r, cmd_l": f"the rim speeds sent, whole units of {run.config.dialect.speed_unit * 1e3:.4g} mm/s, in m/s",
             "config.plant": "the model the run is rehearsed on (koala-speed), not an identification of this robot",
         },
         "feasibility": run.config.feasibility(),

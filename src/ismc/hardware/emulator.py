@@ -5,8 +5,14 @@
     ...                    # KoalaDriver("/tmp/koala") talks to it
     emu.stop()
 
+Two robots: `robot="koala"` (default) answers the pre-2.5 Koala's command set
+(`ismc.hardware.firmware.KoalaFirmware`, 8-N-2, replies ended by CR LF) on koala-speed's plant;
+`robot="koala25"` the Koala 2.5's (`ismc.hardware.firmware25.Koala25Firmware`, 8-N-1, replies
+ended by CR alone) on `ismc.hardware.robots.plant("koala25")`.
+
 Timing. A pty moves bytes instantly, so the emulator charges the line time a real serial link
-would take at `baud` (8-N-2, 11 bits per character, `protocol.frame_time`): a command of n
+would take at `baud` (8-N-2, 11 bits per character, or the 2.5's 8-N-1, 10 bits,
+`protocol.frame_time`): a command of n
 characters is executed n * 11 / baud after its bytes arrive (when its last bit would have
 arrived), and a reply of m characters is written m * 11 / baud after that. Between commands the
 robot runs in real time: before each command the plant is advanced by the wall-clock time
@@ -20,9 +26,8 @@ Faults (`Fault`, commands counted from 1 as they arrive):
   silent:N     no reply to any command after the N-th (they are still executed: a broken
                robot-to-host line).
 
-The commands and their replies are `ismc.hardware.firmware.KoalaFirmware`'s (the pre-2.5 Koala
-command set); unknown or malformed commands get ``z,Protocol error``, which the driver reports
-as a wrong reply.
+Unknown or malformed commands get the robot's error reply (``z,Protocol error`` on the
+pre-2.5 Koala, ``#,Protocol error`` on the 2.5), which the driver reports as a wrong reply.
 """
 from __future__ import annotations
 
@@ -81,11 +86,12 @@ class Fault:
         return cls(kind=kind, at=at, seconds=seconds)
 
 
-def corrupt(reply: bytes) -> bytes:
+def corrupt(reply: bytes, end: bytes = P.REPLY_END) -> bytes:
     """A garbled reply, as line noise makes them: a wrong first byte, one non-ASCII byte, the
-    separators mangled; still ended by CR LF, so the host sees garbage rather than silence."""
-    body = reply[:-len(P.REPLY_END)]
-    return b"#" + body[1:].replace(b",", b"\xb7") + b"\xff" + P.REPLY_END
+    separators mangled; still ended by `end` (the dialect's reply end, default CR LF), so the
+    host sees garbage rather than silence."""
+    body = reply[:-len(end)]
+    return b"#" + body[1:].replace(b",", b"\xb7") + b"\xff" + end
 
 
 class KoalaEmulator:
@@ -96,28 +102,41 @@ class KoalaEmulator:
     link : str or None
         Path of a symlink to create to the pty's slave end (removed by `stop`); None: no link,
         use `port`.
-    baud : int
-        The line rate whose bit time is modelled (9600 default, or 38400, ...).
+    baud : int or None
+        The line rate whose bit time is modelled; None (default): the robot's (9600 for the
+        pre-2.5 Koala, 115200 for the Koala 2.5).
+    robot : "koala" or "koala25"
+        Which generation it is (default "koala"), `protocol.DIALECTS`.
     faults : sequence of Fault
     plant : EmulatedPlant, optional
-        The physics; default `EmulatedPlant()` (koala-lab with its speed loop).
+        The physics; default `EmulatedPlant(robots.plant(robot))` (koala-lab with its speed
+        loop; for the 2.5, with the 2.5's wheels, encoders, units and PID).
     world : World, optional
         What the proximity and light sensors see; default an empty floor.
     battery : float
         Battery voltage [V] the robot reports (``M,0``); `set_battery` changes it while running.
     """
 
-    def __init__(self, link: str | None = None, *, baud: int = 9600, faults=(),
-                 plant: EmulatedPlant | None = None, world: World | None = None,
+    def __init__(self, link: str | None = None, *, baud: int | None = None, robot: str = "koala",
+                 faults=(), plant: EmulatedPlant | None = None, world: World | None = None,
                  battery: float = 12.0):
-        self.baud = P.check_baud(baud)
+        self.dialect = P.dialect(robot)
+        self.robot = self.dialect.name
+        self.baud = self.dialect.default_baud if baud is None else P.check_baud(baud)
         self.link = None if link is None else os.fspath(link)
         self.faults = tuple(faults)
         for f in self.faults:
             if not isinstance(f, Fault):
                 raise ParameterError(f"faults must be Fault objects, got {type(f).__name__}")
-        self.plant = EmulatedPlant() if plant is None else plant
-        self.firmware = KoalaFirmware(self.plant, world, battery)
+        if plant is None:
+            from ismc.hardware.robots import plant as robot_plant
+            plant = EmulatedPlant(robot_plant(self.robot))
+        self.plant = plant
+        if self.dialect is P.KOALA25:
+            from ismc.hardware.firmware25 import Koala25Firmware
+            self.firmware = Koala25Firmware(self.plant, world, battery)
+        else:
+            self.firmware = KoalaFirmware(self.plant, world, battery)
         self.lock = threading.Lock()
         self.commands = 0                     # commands received so far
         self.log: list[tuple[float, bytes, bytes]] = []  # (t received, command, reply written)
@@ -257,7 +276,8 @@ class KoalaEmulator:
 
     def _serve(self, line: bytes, t_rx: float) -> None:
         # the last bit of the command arrives one frame time after the bytes were handed over
-        _sleep_until(t_rx + P.frame_time(len(line) + 1, self.baud))
+        bits = self.dialect.bits_per_char
+        _sleep_until(t_rx + P.frame_time(len(line) + 1, self.baud, bits))
         with self.lock:
             self.commands += 1
             n = self.commands
@@ -269,8 +289,8 @@ class KoalaEmulator:
                 return
         delay = sum(f.seconds for f in self.faults if f.kind == "delay" and n >= f.at)
         if any(f.kind == "corrupt" and n == f.at for f in self.faults):
-            reply = corrupt(reply)
-        _sleep_until(time.monotonic() + delay + P.frame_time(len(reply), self.baud))
+            reply = corrupt(reply, self.dialect.reply_end)
+        _sleep_until(time.monotonic() + delay + P.frame_time(len(reply), self.baud, bits))
         fd = self._master
         if fd is None:  # stopped meanwhile
             return

@@ -1,4 +1,5 @@
-"""The emulated Koala's surroundings and its 16 infra-red sensors: what `N` and `O` read.
+"""The emulated Koala's surroundings and its sensors: what the pre-2.5 Koala's 16 infra-red
+sensors read (`N`, `O`) and what the Koala 2.5's 9 ultrasonic sensors read (its `G`).
 
 A `World` is a floor with straight walls (segments) and round obstacles (discs), in metres, in
 the frame of the robot's pose. Each of the 16 sensors sits on the rim of the body at an angle
@@ -11,6 +12,13 @@ count (16 values for `N` and for `O`), not the sensors' placement, range or curv
 a reading of 0 when nothing is within `sensor_range` (an empty floor reads "nothing near",
 every value 0) rising linearly to 1023 at contact; ambient light a constant 10-bit level
 (larger is darker, as on K-Team's Khepera whose protocol the Koala extends).
+
+The Koala 2.5's ultrasonic sensors (`ultrasonic`): their names and order are libkoala's
+(KOALA_US_SENSOR_NAMES: left rear, left front, front left, front, front right, right front,
+right rear, back right, back left), their readings its manual's: 0 for an obstacle nearer than
+25 cm, 25..250 the distance in cm, 1000 nothing within 250 cm, 2000 a sensor disabled (``C``'s
+mask). Their directions (`US_ANGLES`) are the emulator's reading of those names, and each
+sensor is modelled as a ray from the rim, not a cone.
 """
 from __future__ import annotations
 
@@ -24,6 +32,10 @@ FULL_SCALE = 1023        # 10-bit readings
 BODY_RADIUS = 0.16       # [m] the rim the sensors sit on (the Koala is about 0.32 m across)
 #: sensor angles from the heading [rad], counter-clockwise, sensor 1 first: evenly around
 SENSOR_ANGLES = tuple(2.0 * math.pi * i / N_SENSORS for i in range(N_SENSORS))
+#: the Koala 2.5's 9 ultrasonic sensors' directions from the heading [rad], libkoala's order
+US_ANGLES = tuple(math.radians(a) for a in (110, 70, 30, 0, -30, -70, -110, -160, 160))
+US_NEAR, US_MIN, US_MAX, US_NONE, US_DISABLED = 0, 25, 250, 1000, 2000  # readings [cm] / codes
+US_ALL = 511                 # every sensor on (the 2.5's default mask)
 
 
 def _coords(name: str, value, n: int) -> tuple[float, ...]:
@@ -111,6 +123,21 @@ class World:
             d = self.distance(x + BODY_RADIUS * math.cos(h), y + BODY_RADIUS * math.sin(h), h)
             out.append(0 if d >= self.sensor_range else
                        int(round(FULL_SCALE * (1.0 - d / self.sensor_range))))
+        return tuple(out)
+
+    def ultrasonic(self, pose, mask: int = US_ALL) -> tuple[int, ...]:
+        """The Koala 2.5's 9 ultrasonic readings [cm] of a robot at pose (x [m], y [m], theta
+        [rad]): 0 nearer than 25 cm, 25..250 the distance, 1000 nothing within 250 cm, 2000
+        where bit i of `mask` is 0 (sensor i disabled)."""
+        x, y, th = pose
+        out = []
+        for i, a in enumerate(US_ANGLES):
+            if not (mask >> i) & 1:
+                out.append(US_DISABLED)
+                continue
+            h = th + a
+            cm = 100.0 * self.distance(x + BODY_RADIUS * math.cos(h), y + BODY_RADIUS * math.sin(h), h)
+            out.append(US_NONE if cm > US_MAX else US_NEAR if cm < US_MIN else int(round(cm)))
         return tuple(out)
 
     def light(self, pose) -> tuple[int, ...]:
