@@ -1,6 +1,6 @@
 """Experiment files: `ismc run EXPERIMENT.toml` runs anything the command line can run.
 
-    kind = "simulate"              # "simulate" | "campaign" | "reproduce" | "compare" | "tune"
+    kind = "simulate"              # "simulate" | "campaign" | "reproduce" | "compare" | "tune" | "emulate"
     out = "out/lab-gains"          # the result directory (`ismc run --out DIR` overrides it)
 
     [start]                        # where the config starts: the paper's experiment (section 6)
@@ -29,6 +29,14 @@
     runs = 100
     [compare.vary]                 #   (default: the judging campaign's ranges)
     mass = [2.52, 5.04]
+
+    [emulator]                     # kind = "emulate": ismc koala-emulator's options
+    link = "/tmp/koala"            #   the pty's symlink (required)
+    robot = "koala25"              #   "koala" (pre-2.5, default) or "koala25"
+    faults = ["drop:40"]           #   as --fault
+    [world]                        #   what its sensors see (ismc.hardware.world.World) [m]
+    walls = [[0.45, -2.0, 0.45, 2.0]]          # segments x1, y1, x2, y2
+    obstacles = [[1.0, 1.0, 0.1]]              # discs x, y, radius
 
     [tune]                         # kind = "tune": ismc tune's options (ismc.experiments.tune)
     law = "ismc"
@@ -59,7 +67,9 @@ from typing import Literal
 
 from ismc.control import registry
 from ismc.errors import ParameterError
-from ismc.schema import Count, Pair, Positive, build, params, to_data
+from typing import Annotated
+
+from ismc.schema import Allowed, Count, Field, Pair, Positive, build, params, to_data
 
 __all__ = ["Experiment", "load_experiment", "resolve", "run_experiment", "EXPERIMENT_FILE",
            "CAMPAIGN_EXPERIMENT_FILE", "experiment_file"]
@@ -73,7 +83,7 @@ CAMPAIGN_EXPERIMENT_FILE = "_experiment.toml"
 def experiment_file(kind: str) -> str:
     """The name of the resolved experiment in a result directory of `kind`."""
     return CAMPAIGN_EXPERIMENT_FILE if kind == "campaign" else EXPERIMENT_FILE
-_TOP_KEYS = ("kind", "out", "start", "config", "campaign", "reproduce", "compare", "tune")
+_TOP_KEYS = ("kind", "out", "start", "config", "campaign", "reproduce", "compare", "tune", "emulator", "world")
 
 
 # --------------------------------------------------------------------------- the tables
@@ -180,6 +190,30 @@ class TuneOptions:
                           transient_s=self.transient_s, quantile=self.quantile, tv_max=self.tv_max, **kwargs)
 
 
+@params
+class EmulatorOptions:
+    """`ismc koala-emulator`'s options: the pty's symlink `link`, the robot ("koala" pre-2.5 or
+    "koala25"), the modelled baud (None: the robot's), the battery voltage [V] it reports, and
+    the injected faults (`ismc.hardware.emulator.Fault.parse` strings)."""
+
+    link: str
+    robot: Literal["koala", "koala25"] = "koala"
+    baud: Literal[9600, 19200, 38400, 57600, 115200] | None = None
+    battery: Annotated[float, Field(ge=0, le=30), Allowed("in [0, 30] V")] = 12.0
+    faults: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        from ismc.schema import field_error
+        if not self.link.strip():
+            raise field_error(self, "link", "must be a path, got ''")
+        from ismc.hardware.emulator import Fault
+        for i, f in enumerate(self.faults):
+            try:
+                Fault.parse(f)
+            except ParameterError as exc:
+                raise field_error(self, "faults", f"[{i}]: {exc}") from None
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A resolved experiment: `kind`, its output directory, and its complete data (`data`,
@@ -194,6 +228,8 @@ class Experiment:
     reproduce: ReproduceOptions | None = None
     compare: object = None    # a compare.CompareSpec
     tune: object = None       # a tune.TuneSpec
+    emulator: EmulatorOptions | None = None
+    world: object = None      # an ismc.hardware.world.World (kind emulate)
 
 
 # --------------------------------------------------------------------------- resolving
@@ -247,7 +283,7 @@ def resolve(data: Mapping, *, out: str | None = None) -> Experiment:
     if kind not in _KINDS:
         detail = f"must be one of {', '.join(_KINDS)}; got {kind!r}"
         raise ParameterError(f"kind {detail}", path=("kind",), detail=detail)
-    for key in ("start", "config", "campaign", "reproduce", "compare"):  # every table but kind and out
+    for key in ("start", "config", "campaign", "reproduce", "compare", "tune", "emulator", "world"):  # every table
         if key in data and key not in _KINDS[kind]:
             detail = f"is not used by kind = {kind!r} (its tables: {', '.join(_KINDS[kind]) or 'none'})"
             raise ParameterError(f"[{key}] {detail}", path=(key,), detail=detail)
@@ -309,6 +345,13 @@ def resolve(data: Mapping, *, out: str | None = None) -> Experiment:
             raise ParameterError(str(exc), path=("tune", _tune_key(str(exc)))) from None
         resolved["tune"] = to_data(options, json=False)
         exp["tune"] = spec
+    if kind == "emulate":
+        from ismc.hardware.world import World
+        options = build(EmulatorOptions, _table(data, "emulator"), path=("emulator",), complete=False)
+        world = World.from_dict(_table(data, "world"), path=("world",))
+        resolved["emulator"] = to_data(options, json=False)
+        resolved["world"] = to_data(world, json=False)
+        exp["emulator"], exp["world"] = options, world
     return Experiment(data=resolved, **exp)
 
 
@@ -496,11 +539,61 @@ def _run_tune(exp: Experiment, *, echo, progress: bool = True, **_) -> int:
     return 0
 
 
+def _run_emulate(exp: Experiment, *, echo, **_) -> int:
+    """The emulator until SIGINT or SIGTERM (as `ismc koala-emulator`); then experiment.toml
+    and commands.csv (every command received and the reply written) in `out`."""
+    import csv
+    import os
+    import signal
+
+    from ismc.hardware.drive import Terminated
+    from ismc.hardware.emulator import Fault, KoalaEmulator
+
+    opt = exp.emulator
+    emu = KoalaEmulator(opt.link, baud=opt.baud, robot=opt.robot, faults=[Fault.parse(f) for f in opt.faults],
+                        world=exp.world, battery=opt.battery)
+
+    def _term(signum, frame):
+        raise Terminated()
+    old = signal.signal(signal.SIGTERM, _term)
+    try:
+        try:
+            emu.start()
+        except OSError as exc:
+            raise ParameterError(f"emulator.link: cannot create the emulator at {opt.link!r}: "
+                                 f"{' '.join(str(exc).split())}") from None
+        echo(f"koala emulator ({emu.dialect.title}): {opt.link} -> {os.readlink(opt.link)}, {emu.baud} baud "
+             f"modelled, {len(exp.world.walls)} walls, {len(exp.world.obstacles)} obstacles; Ctrl-C to stop")
+        code = 0
+        try:
+            emu.serve_forever()
+        except (KeyboardInterrupt, Terminated):
+            pass
+        except RuntimeError as exc:
+            echo(f"koala emulator: {exc}")
+            code = 1
+    finally:
+        emu.stop()
+        signal.signal(signal.SIGTERM, old)
+    Path(exp.out).mkdir(parents=True, exist_ok=True)
+    with open(Path(exp.out) / "commands.csv", "w", newline="", encoding="ascii") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s", "command", "reply"])
+        t0 = emu.log[0][0] if emu.log else 0.0
+        for t, c, r in emu.log:
+            w.writerow([f"{t - t0:.6f}", c.decode("ascii", "backslashreplace"),
+                        r.decode("ascii", "backslashreplace").rstrip("\r\n")])
+    path = _write_experiment(exp)
+    echo(f"koala emulator: stopped after {emu.commands} commands; wrote {Path(exp.out) / 'commands.csv'} and {path}")
+    return code
+
+
 #: kind -> the tables it reads, and its runner.
 _KINDS = {"simulate": ("start", "config"), "campaign": ("start", "config", "campaign"),
-          "reproduce": ("reproduce",), "compare": ("compare",), "tune": ("tune",)}
+          "reproduce": ("reproduce",), "compare": ("compare",), "tune": ("tune",),
+          "emulate": ("emulator", "world")}
 RUNNERS = {"simulate": _run_simulate, "campaign": _run_campaign, "reproduce": _run_reproduce,
-           "compare": _run_compare, "tune": _run_tune}
+           "compare": _run_compare, "tune": _run_tune, "emulate": _run_emulate}
 
 
 def run_experiment(exp: Experiment, *, echo: Callable[[str], object] = print, overwrite: bool = False,

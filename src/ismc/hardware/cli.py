@@ -21,7 +21,7 @@ from ismc.control.registry import law_names  # noqa: E402
 
 def register(sub, positive_float) -> None:
     """Add the two subcommands to the `ismc` subparsers `sub`."""
-    from ismc.hardware.protocol import BAUD_RATES
+    from ismc.hardware.protocol import BAUD_RATES, ROBOTS
     from ismc.references.trajectories import REFERENCES
 
     emu = sub.add_parser("koala-emulator", help="a pty that speaks the Koala protocol, in real time",
@@ -30,16 +30,22 @@ def register(sub, positive_float) -> None:
                                      "on-board loop, with the line's bit time and optional faults, so "
                                      "`ismc drive --port PATH` can be tried without a robot.")
     emu.add_argument("--link", required=True, metavar="PATH", help="symlink to create to the pty")
-    emu.add_argument("--baud", type=int, choices=BAUD_RATES, default=9600,
-                     help="line rate whose bit time is modelled (default 9600)")
+    emu.add_argument("--robot", choices=ROBOTS, default="koala",
+                     help="the generation emulated: koala (pre-2.5, 8-N-2) or koala25 (Koala 2.5, "
+                          "115200 8-N-1, its own letters and units) (default: %(default)s)")
+    emu.add_argument("--baud", type=int, choices=BAUD_RATES, default=None,
+                     help="line rate whose bit time is modelled (default: the robot's, 9600 or 115200)")
     emu.add_argument("--fault", action="append", default=[], metavar="SPEC",
                      help="drop:N, corrupt:N, delay:N:SECONDS (SECONDS <= 60) or silent:N (repeatable)")
+    emu.add_argument("--world", default=None, metavar="FILE",
+                     help="walls and obstacles from a TOML file ([world] as in an experiment file); "
+                          "--wall and --obstacle add to them")
     emu.add_argument("--wall", action="append", default=[], metavar="X1,Y1,X2,Y2",
                      help="a wall the proximity sensors see, a segment [m] (repeatable)")
     emu.add_argument("--obstacle", action="append", default=[], metavar="X,Y,R",
                      help="a round obstacle, centre and radius [m] (repeatable)")
     emu.add_argument("--battery", type=float, default=12.0, metavar="V",
-                     help="battery voltage the robot reports with M,0 [V] (default 12)")
+                     help="battery voltage the robot reports (M,0; Koala 2.5: V) [V] (default 12)")
     emu.set_defaults(parser=emu)
 
     drv = sub.add_parser("drive", help="run a controller on a Koala (or the emulator) in real time",
@@ -56,8 +62,12 @@ def register(sub, positive_float) -> None:
                      help="the reference's period T [s] (eight, circle; default 40)")
     drv.add_argument("--t-end", type=positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of 0.05-s samples (default: the reference's length)")
-    drv.add_argument("--baud", type=int, choices=BAUD_RATES, default=9600,
-                     help="serial line speed, 8-N-2 framing (default: %(default)s)")
+    drv.add_argument("--robot", choices=ROBOTS, default=None,
+                     help="the robot's generation: koala (pre-2.5) or koala25 (Koala 2.5); default: "
+                          "the one that answers B at connect (a robot that answers as the other is refused)")
+    drv.add_argument("--baud", type=int, choices=BAUD_RATES, default=None,
+                     help="serial line speed (default: 9600 8-N-2 for a pre-2.5 Koala, 115200 8-N-1 for "
+                          "a Koala 2.5; without --robot 115200 is tried first, then 9600)")
     drv.add_argument("--out", default=None, metavar="DIR",
                      help="write the result (arrays.npz, config.json), timing.json, drive.json")
     drv.add_argument("--max-error", type=positive_float, default=1.5, metavar="M",
@@ -69,7 +79,11 @@ def register(sub, positive_float) -> None:
     drv.add_argument("--keep-gains", action="store_true",
                      help="do not send the model's speed PID gains with A at start")
     drv.add_argument("--stop-proximity", type=int, default=600, metavar="N",
-                     help="stop when a proximity sensor reads N or more (1..1023, default 600; 0: do not read N)")
+                     help="pre-2.5 Koala: stop when an infra-red proximity sensor reads N or more "
+                          "(1..1023, default 600; 0: do not read N)")
+    drv.add_argument("--stop-distance", type=int, default=30, metavar="CM",
+                     help="Koala 2.5: stop when an ultrasonic sensor reads less than CM [cm] (25..250, "
+                          "default 30; 0: do not read G)")
     drv.add_argument("--min-battery", type=float, default=10.0, metavar="V",
                      help="stop when the battery reads below V [V] (default 10; 0: do not read it)")
     drv.add_argument("--sensor-every", type=int, default=4, metavar="K",
@@ -100,7 +114,10 @@ def _emulator(args) -> int:
     try:
         faults = [Fault.parse(f) for f in args.fault]
         world = World.parse(walls=args.wall, obstacles=args.obstacle)
-        emu = KoalaEmulator(args.link, baud=args.baud, faults=faults, world=world, battery=args.battery)
+        if args.world is not None:
+            world = World.load(args.world).plus(world)
+        emu = KoalaEmulator(args.link, baud=args.baud, robot=args.robot, faults=faults, world=world,
+                            battery=args.battery)
     except ParameterError as exc:
         args.parser.error(str(exc))
     signal.signal(signal.SIGTERM, _raise_terminated)
@@ -110,7 +127,9 @@ def _emulator(args) -> int:
     except (ParameterError, OSError) as exc:
         args.parser.error(f"cannot create the emulator at {args.link!r}: {' '.join(str(exc).split())}")
     import os
-    print(f"koala emulator: {args.link} -> {os.readlink(args.link)}, {args.baud} baud 8-N-2 modelled"
+    framing = "8-N-2" if emu.dialect.stop_bits == 2 else "8-N-1"
+    print(f"koala emulator ({emu.dialect.title}): {args.link} -> {os.readlink(args.link)}, {emu.baud} "
+          f"baud {framing} modelled"
           + (f", faults {', '.join(args.fault)}" if args.fault else "") + "; Ctrl-C to stop", flush=True)
     try:
         emu.serve_forever()
@@ -142,6 +161,8 @@ def _drive(args) -> int:
             raise ParameterError(f"--period must be in [{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}] s, got {args.period:g}")
         if not 0 <= args.stop_proximity <= 1023:
             raise ParameterError(f"--stop-proximity must be an integer in [0, 1023] (0: off), got {args.stop_proximity}")
+        if args.stop_distance != 0 and not 25 <= args.stop_distance <= 250:
+            raise ParameterError(f"--stop-distance must be 0 (off) or an integer in [25, 250] cm, got {args.stop_distance}")
         import math
         if not (math.isfinite(args.min_battery) and 0 <= args.min_battery <= 30):
             raise ParameterError(f"--min-battery must be in [0, 30] V (0: off), got {args.min_battery:g}")
@@ -158,7 +179,8 @@ def _drive(args) -> int:
                           max_error=args.max_error, miss_budget=args.miss_budget,
                           keep_gains=args.keep_gains, stop_proximity=args.stop_proximity or None,
                           min_battery=args.min_battery or None, sensor_every=args.sensor_every,
-                          speed_lead=_speed_lead(args.speed_lead))
+                          speed_lead=_speed_lead(args.speed_lead), robot=args.robot or "koala",
+                          stop_distance=args.stop_distance or None)
         if args.out is not None:
             from ismc.resources import check_free_space, check_output_dir
             from ismc.simulation.layout import N_REC
@@ -181,17 +203,27 @@ def _drive(args) -> int:
     from ismc.hardware.protocol import KoalaProtocolError
     signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        driver = KoalaDriver(args.port, baud=args.baud, timeout=args.timeout, transcript=True)
+        driver = KoalaDriver(args.port, baud=args.baud, robot=args.robot, timeout=args.timeout, transcript=True)
     except KoalaProtocolError as exc:
         if exc.kind == "link":
             ap.error(str(exc))
         what = "speaks another protocol" if exc.kind == "protocol" else "does not answer"
-        print(f"ismc drive: the robot {what} on {args.port} at {args.baud} baud: {exc}", file=sys.stderr)
+        at = f" at {args.baud} baud" if args.baud is not None else ""
+        print(f"ismc drive: the robot {what} on {args.port}{at}: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
     except Terminated:
         return 143
+    import dataclasses
+    try:
+        cfg = dataclasses.replace(cfg, robot=driver.dialect.name)  # the dialect it answered B in
+    except (ParameterError, KeyboardInterrupt, Terminated) as exc:  # the robot has not moved
+        driver.close()
+        if isinstance(exc, ParameterError):
+            print(f"ismc drive: {exc}", file=sys.stderr)
+            return 1
+        return 130 if isinstance(exc, KeyboardInterrupt) else 143
     stream = None
     try:
         if args.out is not None:
@@ -223,7 +255,7 @@ def _drive(args) -> int:
                f"measured error max {en.max() if en.size else float('nan'):.4f} m, "
                f"last {en[-1] if en.size else float('nan'):.4f} m; exchange median "
                f"{ex.get('median', float('nan')) * 1e3:.1f} ms, max {ex.get('max', float('nan')) * 1e3:.1f} ms "
-               f"at {args.baud} baud; {len(t['missed'])} missed deadlines")
+               f"at {driver.baud} baud ({driver.dialect.title}); {len(t['missed'])} missed deadlines")
     print(summary, flush=True)
     if args.out is not None:
         try:

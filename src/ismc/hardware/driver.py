@@ -31,9 +31,7 @@ from ismc.hardware.protocol import KoalaProtocolError
 
 BATTERY_UNIT = 0.020    # [V] per count of M,0 (a published ROS node's reading of the channel)
 BATTERY25_UNIT = 0.1    # [V] per count of the Koala 2.5's V reply's voltage (its manual, "V")
-#: (baud, dialect whose framing is tried) when neither the robot nor the baud is given: the
-#: Koala 2.5's only rate first, then the pre-2.5 Koala's factory 9600
-AUTO_TRIES = ((115200, P.KOALA25), (9600, P.KOALA))
+KOALA_BAUD = 9600       # the rate a pre-2.5 Koala is tried at when none is given
 
 
 class KoalaDriver:
@@ -45,8 +43,8 @@ class KoalaDriver:
         Device (``/dev/ttyS0``, ``/dev/ttyUSB0``), pty path, or pyserial URL (``socket://h:p``).
     baud : int or None
         One of `protocol.BAUD_RATES`; it must be the robot's. None (default): the robot's
-        default (9600 for a pre-2.5 Koala, 115200 for a Koala 2.5); with robot None too, 115200
-        8-N-1 is tried first, then 9600 8-N-2.
+        (`koala_baud` for a pre-2.5 Koala, 115200 for a Koala 2.5); with robot None too, the
+        Koala 2.5's 115200 8-N-1 is tried first, then `koala_baud` 8-N-2.
     robot : "koala", "koala25" or None
         The dialect the robot must speak; None (default): whichever it answers ``B`` in.
     timeout : float
@@ -60,6 +58,8 @@ class KoalaDriver:
     check_version : bool
         Ask ``B`` at connect (default True); the answer is kept in `self.version`. False needs
         `robot` (the dialect cannot be learnt then).
+    koala_baud : int
+        The pre-2.5 Koala's rate when `baud` is None (default 9600, its factory setting).
 
     Attributes: `dialect` (`protocol.Dialect`), `baud`, `version`.
 
@@ -81,12 +81,13 @@ class KoalaDriver:
 
     def __init__(self, port: str, *, baud: int | None = None, robot: str | None = None,
                  timeout: float = 0.25, transcript: bool = False, stop_timeout: float = 2.0,
-                 check_version: bool = True):
+                 check_version: bool = True, koala_baud: int = KOALA_BAUD):
         import serial  # pyserial
 
         want = None if robot is None else P.dialect(robot)
         if baud is not None:
             P.check_baud(baud)
+        P.check_baud(koala_baud)
         self.timeout = check_positive("timeout", timeout)
         self.stop_timeout = check_positive("stop_timeout", stop_timeout)
         if not check_version and want is None:
@@ -95,9 +96,9 @@ class KoalaDriver:
         if baud is not None:
             tries = ((baud, want or (P.KOALA25 if baud == 115200 else P.KOALA)),)
         elif want is not None:
-            tries = ((want.default_baud, want),)
+            tries = ((koala_baud if want is P.KOALA else want.default_baud, want),)
         else:
-            tries = AUTO_TRIES
+            tries = ((P.KOALA25.default_baud, P.KOALA25), (koala_baud, P.KOALA))
         self.port = port
         self.transcript: list[tuple[float, bytes, bytes, float]] | None = [] if transcript else None
         self._serial = serial

@@ -23,9 +23,12 @@ sensor is modelled as a ray from the rim, not a cone.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import Annotated
 
-from ismc.errors import ParameterError, check_finite, check_int_range, check_positive
+from pydantic import BeforeValidator, Field
+
+from ismc.errors import ParameterError
+from ismc.schema import Allowed, Count, Triple, field_error, params
 
 N_SENSORS = 16
 FULL_SCALE = 1023        # 10-bit readings
@@ -38,37 +41,70 @@ US_NEAR, US_MIN, US_MAX, US_NONE, US_DISABLED = 0, 25, 250, 1000, 2000  # readin
 US_ALL = 511                 # every sensor on (the 2.5's default mask)
 
 
-def _coords(name: str, value, n: int) -> tuple[float, ...]:
-    try:
-        vals = tuple(value)
-    except TypeError:
-        raise ParameterError(f"{name} must be {n} finite numbers, got {value!r}") from None
-    if len(vals) != n:
-        raise ParameterError(f"{name} must be {n} finite numbers, got {value!r}")
-    return tuple(check_finite(name, v) for v in vals)
+def _as_tuples(v):
+    """A list of lists (TOML, JSON) as a tuple of tuples, for the strict validator."""
+    if isinstance(v, (list, tuple)):
+        return tuple(tuple(x) if isinstance(x, list) else x for x in v)
+    return v
 
 
-@dataclass(frozen=True, kw_only=True)
+Quad = Annotated[tuple[float, float, float, float], Allowed("4 finite numbers")]
+Walls = Annotated[tuple[Quad, ...], BeforeValidator(_as_tuples),
+                  Allowed("a list of walls, each 4 finite numbers x1, y1, x2, y2 [m]")]
+Discs = Annotated[tuple[Triple, ...], BeforeValidator(_as_tuples),
+                  Allowed("a list of obstacles, each 3 finite numbers x, y, radius [m]")]
+
+
+@params
 class World:
-    """walls: segments (x1, y1, x2, y2) [m]; obstacles: discs (x, y, radius) [m]; sensor_range:
-    distance [m] beyond which a proximity sensor reads 0 (default 0.2 m); ambient: the light
-    level every ambient sensor reads, 0..1023 (default 450). Default: an empty floor."""
+    """walls: segments (x1, y1, x2, y2) [m]; obstacles: discs (x, y, radius) [m], radius > 0;
+    sensor_range: distance [m] beyond which an infra-red proximity sensor reads 0, in (0, 10]
+    (default 0.2 m); ambient: the light level every ambient sensor reads, 0..1023 (default
+    450). Default: an empty floor. In the frame of the robot's start pose (at the origin,
+    heading +x). From plain data (an experiment file's [world] table): `World.from_dict`;
+    from a TOML file: `World.load`.
 
-    walls: tuple = ()
-    obstacles: tuple = ()
-    sensor_range: float = 0.2
-    ambient: int = 450
+    >>> World(walls=[[1.0, -1.0, 1.0, 1.0]]).distance(0.0, 0.0, 0.0)
+    1.0
+    """
+
+    walls: Walls = ()
+    obstacles: Discs = ()
+    sensor_range: Annotated[float, Field(gt=0, le=10), Allowed("in (0, 10] m")] = 0.2
+    ambient: Count(0, FULL_SCALE) = 450
 
     def __post_init__(self):
-        object.__setattr__(self, "walls", tuple(_coords("wall", w, 4) for w in self.walls))
-        obs = tuple(_coords("obstacle", o, 3) for o in self.obstacles)
-        for o in obs:
-            check_positive("obstacle radius", o[2])
-        object.__setattr__(self, "obstacles", obs)
-        check_positive("sensor_range", self.sensor_range)
-        if self.sensor_range > 10.0:
-            raise ParameterError(f"sensor_range must be in (0, 10] m, got {self.sensor_range:g}")
-        check_int_range("ambient", self.ambient, 0, FULL_SCALE)
+        for k, (_, _, r) in enumerate(self.obstacles):
+            if not r > 0:
+                raise field_error(self, "obstacles", f"radius of obstacle {k + 1} must be > 0 m, got {r:g}")
+
+    @classmethod
+    def from_dict(cls, data, *, path: tuple[str, ...] = ()) -> "World":
+        """A World from plain data ({"walls": [[x1, y1, x2, y2], ...], "obstacles": [[x, y, r],
+        ...], "sensor_range": ..., "ambient": ...}); errors name the key under `path`."""
+        from ismc.schema import build
+        return build(cls, data, path=path, complete=False)
+
+    @classmethod
+    def load(cls, path) -> "World":
+        """The [world] table of a TOML file (an experiment file, or a file holding only
+        [world]); one-line ParameterError ``FILE:LINE: world.key ...`` otherwise."""
+        from ismc.io.tomlfile import key_line, read_toml
+        data, text = read_toml(path)
+        table = data.get("world")
+        if not isinstance(table, dict):
+            raise ParameterError(f"{path}: no [world] table (its keys: walls, obstacles, sensor_range, ambient)")
+        try:
+            return cls.from_dict(table, path=("world",))
+        except ParameterError as exc:
+            line = key_line(text, exc.path) if exc.path else None
+            raise ParameterError(f"{path}:{line}: {exc}" if line else f"{path}: {exc}", path=exc.path,
+                                 detail=exc.detail) from None
+
+    def plus(self, other: "World") -> "World":
+        """This world with `other`'s walls and obstacles added (its own range and light kept)."""
+        return World(walls=self.walls + other.walls, obstacles=self.obstacles + other.obstacles,
+                     sensor_range=self.sensor_range, ambient=self.ambient)
 
     @classmethod
     def parse(cls, walls=(), obstacles=(), **kw) -> "World":
@@ -78,12 +114,15 @@ class World:
                 vals = [float(v) for v in text.split(",")]
             except ValueError:
                 vals = []
-            if len(vals) != n:
+            if len(vals) != n or not all(math.isfinite(v) for v in vals):
                 form = "X1,Y1,X2,Y2" if n == 4 else "X,Y,R"
-                raise ParameterError(f"{flag} must be {form} in metres, got {text!r}")
+                raise ParameterError(f"{flag} must be {form}, finite numbers in metres, got {text!r}")
             return vals
-        return cls(walls=[split("--wall", w, 4) for w in walls],
-                   obstacles=[split("--obstacle", o, 3) for o in obstacles], **kw)
+        obs = [split("--obstacle", o, 3) for o in obstacles]
+        for o, text in zip(obs, obstacles):
+            if not o[2] > 0:
+                raise ParameterError(f"--obstacle radius must be > 0 m, got {text!r}")
+        return cls(walls=[split("--wall", w, 4) for w in walls], obstacles=obs, **kw)
 
     # ---------------------------------------------------------------- sensing
     def distance(self, x: float, y: float, heading: float) -> float:
