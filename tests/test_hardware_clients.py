@@ -83,7 +83,7 @@ def test_k_teams_first_diagnostic_and_a_java_clients_trailing_comma(emulator):
     b, d, d2, bad, q = _raw(emulator.port, [b"B\r", b"D,0,0,\n", b"D, 0 ,0\n", b"D,1\n", b"Q\n"])
     # libkorebot-style clients read the version into a 16-byte buffer: the reply must fit
     assert b == b"b,6.00,5.01\r\n" and len(b) <= 16
-    assert P.parse_version(b) == ("6.00", "5.01")
+    assert P.parse_version(b) == (P.KOALA, ("6.00", "5.01"))
     assert d == d2 == b"d\r\n"
     # errors are short, no Python repr, and fit K-Team's 32-byte buffers
     assert bad == q == P.ERROR_REPLY and len(P.ERROR_REPLY) <= 32

@@ -28,16 +28,31 @@ from ismc.hardware.protocol import KoalaProtocolError
 from ismc.hardware.world import World
 
 TS = 0.05
+ROBOTS = ("koala", "koala25")
+BAUD = {"koala": 38400, "koala25": 115200}   # the pre-2.5 Koala's fast rate, the 2.5's only one
 
 
 @pytest.fixture
 def emulator(request):
-    """A started emulator at 38400 baud; parametrize indirectly with a dict of its options."""
+    """A started emulator (pre-2.5 Koala at 38400 baud unless told); parametrize indirectly
+    with a dict of its options (robot, baud, faults, plant)."""
     opts = getattr(request, "param", {})
-    emu = KoalaEmulator(baud=opts.get("baud", 38400), faults=opts.get("faults", ()),
+    robot = opts.get("robot", "koala")
+    emu = KoalaEmulator(baud=opts.get("baud", BAUD[robot]), robot=robot, faults=opts.get("faults", ()),
                         plant=opts.get("plant")).start()
     yield emu
     emu.stop()
+
+
+def both(**opts):
+    """indirect parameters of the `emulator` fixture: the same options on both dialects."""
+    return pytest.mark.parametrize("emulator", [dict(opts, robot=r) for r in ROBOTS], indirect=True, ids=ROBOTS)
+
+
+def _ends(emu):
+    """(counter-reading letter, the reply end as parse_reply shows it) of the emulator's dialect."""
+    d = emu.dialect
+    return d.letters["read_counters"], d.reply_end.decode().replace("\r", "\\r").replace("\n", "\\n")
 
 
 def _ismc(*args, **kw):
@@ -133,10 +148,12 @@ def test_exchange_time_is_the_line_time(baud):
 # --------------------------------------------------------------------------- faults, in-process
 
 def _run(emu, *, t_end=3.0, stop_timeout=2.0, **cfg):
+    # no robot named: the driver learns the dialect from the emulator's answer to B
     robot = KoalaDriver(emu.port, baud=emu.baud, timeout=0.25, transcript=True,
                         stop_timeout=stop_timeout)
+    assert robot.dialect is emu.dialect
     try:
-        return run_drive(robot, DriveConfig(controller="pid", t_end=t_end, **cfg))  # it stops the robot
+        return run_drive(robot, DriveConfig(controller="pid", t_end=t_end, robot=emu.robot, **cfg))  # it stops the robot
     finally:
         robot.close()
 
@@ -146,25 +163,27 @@ def _moving_then_stopped(emu, run):
     assert emu.wait_stopped(), emu.state()
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="drop", at=21)]}], indirect=True)
+@both(faults=[Fault(kind="drop", at=21)])
 def test_dropped_reply_times_out_and_stops(emulator):
     run = _run(emulator)
     assert (run.status, run.exit_code) == ("timeout", 1)
-    assert run.message == "serial timeout: no complete reply to 'H' within 0.25 s (got nothing)"
+    read, _ = _ends(emulator)
+    assert run.message == f"serial timeout: no complete reply to '{read}' within 0.25 s (got nothing)"
     assert run.stop == "robot stopped: D,0,0 sent, speeds read back 0, 0"
     _moving_then_stopped(emulator, run)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="corrupt", at=22)]}], indirect=True)
+@both(faults=[Fault(kind="corrupt", at=22)])
 def test_corrupted_reply_stops(emulator):
     run = _run(emulator)
     assert (run.status, run.exit_code) == ("reply", 1)
-    assert run.message.startswith("reply to 'D,") and "expected 'd\\r\\n', got b'#" in run.message
+    _, end = _ends(emulator)
+    assert run.message.startswith("reply to 'D,") and f"expected 'd{end}', got b'#" in run.message
     assert run.stop.startswith("robot stopped")
     _moving_then_stopped(emulator, run)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="delay", at=21, seconds=0.06)]}], indirect=True)
+@both(faults=[Fault(kind="delay", at=21, seconds=0.06)])
 def test_delayed_replies_exhaust_the_miss_budget_and_stop(emulator):
     run = _run(emulator, miss_budget=3)
     assert (run.status, run.exit_code) == ("missed-deadlines", 1)
@@ -175,7 +194,7 @@ def test_delayed_replies_exhaust_the_miss_budget_and_stop(emulator):
     _moving_then_stopped(emulator, run)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="silent", at=21)]}], indirect=True)
+@both(faults=[Fault(kind="silent", at=21)])
 def test_silent_link_stops_the_robot_but_says_it_could_not_verify(emulator):
     run = _run(emulator, stop_timeout=0.3)
     assert (run.status, run.exit_code) == ("timeout", 1)
@@ -348,10 +367,11 @@ def _last_motion_is_stop(emu):
     assert emu.wait_stopped(), emu.state()
     s = emu.state()
     assert s["last_motion"] == b"D,0,0" and s["speeds"] == (0, 0)
-    motion = [c for _, c, _ in emu.log if c[:1] in b"CDP"]
+    motion = [c for _, c, _ in emu.log if c[:1] in (b"CDP" if emu.robot == "koala" else b"DFKL")]
     assert motion[-1] == b"D,0,0"
 
 
+@both()
 def test_stop_after_a_normal_end(emulator):
     run = _run(emulator, t_end=1.0)
     assert run.status == "ok" and run.samples_done == 20
@@ -368,21 +388,21 @@ def test_stop_after_an_exception_inside_the_with_block(emulator):
     _last_motion_is_stop(emulator)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="drop", at=15)]}], indirect=True)
+@both(faults=[Fault(kind="drop", at=15)])
 def test_stop_after_a_timeout(emulator):
     run = _run(emulator)
     assert run.status == "timeout"
     _last_motion_is_stop(emulator)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="corrupt", at=16)]}], indirect=True)
+@both(faults=[Fault(kind="corrupt", at=16)])
 def test_stop_after_a_link_error(emulator):
     run = _run(emulator)
     assert run.status == "reply"
     _last_motion_is_stop(emulator)
 
 
-@pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="silent", at=15)]}], indirect=True)
+@both(faults=[Fault(kind="silent", at=15)])
 def test_stop_after_the_emulator_falls_silent(emulator):
     run = _run(emulator, stop_timeout=0.3)
     assert run.status == "timeout" and "NOT verified" in run.stop
@@ -399,8 +419,23 @@ def test_an_obstacle_ahead_stops_the_robot(tmp_path):
         _last_motion_is_stop(emu)
 
 
-def test_a_low_battery_stops_the_robot():
-    with KoalaEmulator(baud=38400, battery=12.0) as emu:
+def test_an_obstacle_ahead_stops_a_koala_25_on_its_ultrasonic_sensors():
+    world = World(walls=[(0.8, -2.0, 0.8, 2.0)])  # across the eight's first leg
+    with KoalaEmulator(robot="koala25", world=world) as emu:
+        assert emu.baud == 115200
+        run = _run(emu, t_end=10.0, stop_distance=40, sensor_every=1)
+        assert (run.status, run.exit_code) == ("obstacle", 1)
+        assert "nearer than the threshold 40 cm (--stop-distance)" in run.message
+        assert run.samples_done > 5 and run.stop.startswith("robot stopped")
+        x = emu.state()["pose"][0]
+        assert x < 0.8 - 0.16 - 0.2  # the front sensor (on the 0.16-m rim) saw 40 cm, then braking
+        _last_motion_is_stop(emu)
+        assert b"G" in [c for _, c, _ in emu.log]
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_a_low_battery_stops_the_robot(robot):
+    with KoalaEmulator(baud=BAUD[robot], robot=robot, battery=12.0) as emu:
         import threading
         threading.Timer(0.8, emu.set_battery, args=(9.5,)).start()
         run = _run(emu, t_end=5.0, min_battery=10.0, sensor_every=2)
@@ -408,6 +443,17 @@ def test_a_low_battery_stops_the_robot():
         assert "battery 9.50 V" in run.message and "below the minimum 10 V (--min-battery)" in run.message
         assert run.samples_done >= 10
         _last_motion_is_stop(emu)
+
+
+@pytest.mark.parametrize("emulator", [{"robot": "koala25"}], indirect=True)
+def test_drive_sends_a_koala_25_its_models_gains_with_h(emulator):
+    run = _run(emulator, t_end=0.5)
+    assert run.status == "ok" and emulator.state()["gains"] == (10.0, 3.0, 1.0)   # its manual's defaults
+    sent = [c for _, c, _ in emulator.log]
+    assert b"H,10,3,1" in sent and b"I,0,0" in sent and b"P" in sent and b"A,10,3,1" not in sent
+    emulator.plant.set_speed_gains(20, 5, 0)
+    _run(emulator, t_end=0.5, keep_gains=True)
+    assert emulator.state()["gains"] == (20.0, 5.0, 0.0)
 
 
 def test_drive_sends_the_models_speed_gains_unless_kept(emulator):
@@ -421,25 +467,49 @@ def test_drive_sends_the_models_speed_gains_unless_kept(emulator):
     assert dc.replace(DriveConfig(), keep_gains=True).keep_gains
 
 
-def test_a_koala_25_is_refused_by_name(tmp_path):
-    """A Koala 2.5 answers B with b,A-02 and CR alone (its manual): the driver names it."""
-    master, slave = os.openpty()
+def _fake_robot(answer: bytes):
+    """A pty whose other end answers the first command line with `answer` (written by hand
+    from a manual, not by the emulator); returns (slave path, closer)."""
     import threading, tty
+    master, slave = os.openpty()
     tty.setraw(slave)
 
-    def answer():
+    def serve():
         buf = b""
-        while not buf.endswith(b"\n"):
+        while not (buf.endswith(b"\n") or buf.endswith(b"\r")):
             buf += os.read(master, 64)
-        os.write(master, b"b,A-02\r")
-    threading.Thread(target=answer, daemon=True).start()
+        os.write(master, answer)
+    threading.Thread(target=serve, daemon=True).start()
+    return os.ttyname(slave), lambda: (os.close(master), os.close(slave))
+
+
+def test_a_koala_25_is_recognised_by_its_b_answer_and_a_wrong_robot_refused():
+    """A Koala 2.5 answers B with b,A-02 and CR alone (its manual's example): the driver takes
+    the 2.5 dialect; told robot='koala', it refuses in one line, naming both."""
+    port, close = _fake_robot(b"b,A-02\r")
     try:
-        with pytest.raises(KoalaProtocolError, match=r"a Koala 2\.5 .* only the pre-2\.5 Koala protocol is supported") as info:
-            KoalaDriver(os.ttyname(slave), baud=38400, timeout=0.3)
-        assert info.value.kind == "protocol" and "\n" not in str(info.value)
+        robot = KoalaDriver(port, baud=115200, timeout=0.3)
+        assert robot.dialect is P.KOALA25 and robot.version == ("A", "02")
+        assert robot.transcript is None and robot._ser.stopbits == 1
+        robot.close()
     finally:
-        os.close(master)
-        os.close(slave)
+        close()
+    for answer, want, got in ((b"b,A-02\r", "koala", "Koala 2.5"), (b"b,6.00,5.01\r\n", "koala25", "pre-2.5 Koala")):
+        port, close = _fake_robot(answer)
+        try:
+            with pytest.raises(KoalaProtocolError, match=rf"answered B as a {got} .*, not the .* asked for "
+                                                          rf"\(robot '{want}'\)") as info:
+                KoalaDriver(port, baud=115200, robot=want, timeout=0.3)
+            assert info.value.kind == "protocol" and "\n" not in str(info.value)
+        finally:
+            close()
+    port, close = _fake_robot(b"?what\r\n")
+    try:
+        with pytest.raises(KoalaProtocolError, match=r"not a protocol this driver speaks") as info:
+            KoalaDriver(port, baud=38400, timeout=0.3)
+        assert info.value.kind == "protocol"
+    finally:
+        close()
 
 
 def test_drive_refuses_absurd_flags_and_outputs_before_the_port(capsys, tmp_path):
@@ -493,3 +563,36 @@ def _run_sink(emu, sink):
         return run_drive(robot, DriveConfig(controller="pid", t_end=2.0), sink=sink)
     finally:
         robot.close()
+
+
+@pytest.mark.parametrize("robot,flags", [("koala", ["--robot", "koala", "--baud", "38400"]), ("koala25", [])],
+                         ids=ROBOTS)
+def test_ismc_drive_runs_the_eight_on_both_emulated_robots_and_stops_them(tmp_path, robot, flags):
+    """`ismc koala-emulator --robot R` and `ismc drive` as processes, through a real pty: the
+    2.5 found by its answer to B (no --robot, no --baud), the pre-2.5 one named."""
+    link = tmp_path / "koala"
+    emu = _ismc("koala-emulator", "--link", str(link), "--robot", robot, *(["--baud", "38400"] if flags else []))
+    try:
+        end = time.monotonic() + 60
+        while not link.exists() and time.monotonic() < end and emu.poll() is None:
+            time.sleep(0.05)
+        drv = _ismc("drive", "--port", str(link), "--controller", "pid", "--t-end", "2", *flags,
+                    "--out", str(tmp_path / "run"))
+        out, err = drv.communicate(timeout=120)
+        assert drv.returncode == 0, err
+        title = "Koala 2.5" if robot == "koala25" else "pre-2.5 Koala"
+        assert f"40/40 samples" in out and f"({title})" in out, out
+        assert out.strip().endswith("robot stopped: D,0,0 sent, speeds read back 0, 0"), out
+        timing = json.loads((tmp_path / "run" / "timing.json").read_text())
+        assert timing["robot"] == robot and timing["baud"] == BAUD[robot]
+        # a robot named wrongly is refused at connect, in one line, before anything moves
+        drv = _ismc("drive", "--port", str(link), "--controller", "pid", "--t-end", "1",
+                    "--robot", "koala" if robot == "koala25" else "koala25", "--baud", str(BAUD[robot]))
+        out, err = drv.communicate(timeout=120)
+        assert drv.returncode == 1 and err.count("\n") == 1 and "speaks another protocol" in err, err
+        assert f"answered B as a {title}" in err
+        emu.send_signal(signal.SIGTERM)
+        out, err = emu.communicate(timeout=20)
+        assert emu.returncode == 0, err
+    finally:
+        emu.kill() if emu.poll() is None else None

@@ -174,8 +174,11 @@ def _parser() -> argparse.ArgumentParser:
     idf.add_argument("--speed-interface", action="append", default=[], metavar="FIELD=VALUE",
                      help="--plant: change a field of the scenario's on-board loop (SpeedInterface: loop=lag, "
                           "lag_time=0.03, fw_ki=1200, ...); repeatable")
-    idf.add_argument("--baud", type=int, default=38400, metavar="N",
-                     help="--port: the line's baud rate (default: %(default)s)")
+    idf.add_argument("--baud", type=int, default=None, metavar="N",
+                     help="--port: the line's baud rate (default: 38400 for a pre-2.5 Koala, 115200 for a "
+                          "Koala 2.5; without --robot 115200 8-N-1 is tried first, then 38400 8-N-2)")
+    idf.add_argument("--robot", choices=("koala", "koala25"), default=None,
+                     help="--port: the robot's generation (default: the one that answers B)")
     idf.add_argument("--accel", type=float, default=None, metavar="M/S2",
                      help="ramp slope of rim speed [m/s^2] (default: 0.3)")
     idf.add_argument("--peak", type=float, default=None, metavar="M/S",
@@ -419,8 +422,9 @@ def _identify(args) -> int:
                 raise ParameterError("--speed-interface changes a simulated robot (--plant); a robot on --port "
                                      "has its own loop")
             from ismc.hardware import protocol as P
-            P.check_baud(args.baud)
-            robot = I.PortRobot(args.port, baud=args.baud)
+            if args.baud is not None:
+                P.check_baud(args.baud)
+            robot = I.PortRobot(args.port, baud=args.baud, robot=args.robot, koala_baud=38400)
             source = f"port {args.port}"
         try:
             settings.check(robot.speed_limit)

@@ -437,23 +437,27 @@ class PortRobot:
     exchange; a counter reading (``H``) when its command has reached the robot (the exchange's
     start plus the command's line time at the baud rate)."""
 
-    def __init__(self, port: str, *, baud: int = 9600, timeout: float = 0.25):
+    def __init__(self, port: str, *, baud: int | None = 9600, robot: str | None = None, timeout: float = 0.25,
+                 koala_baud: int = 9600):
         from ismc.hardware import protocol as P
         from ismc.hardware.driver import KoalaDriver
         self._P = P
-        self.driver = KoalaDriver(port, baud=baud, timeout=timeout)
-        self.baud = baud
-        self.unit = P.SPEED_UNIT
-        self.max_units = P.MAX_UNITS
-        self.pulse = (P.PULSE_LENGTH, P.PULSE_LENGTH)
-        self.unit_rate = (P.SPEED_UNIT / P.PULSE_LENGTH,) * 2
-        self._h_time = P.frame_time(len(P.format_command("H")), baud)
+        # the dialect (pre-2.5 Koala or Koala 2.5) is the one the robot answers B in
+        self.driver = KoalaDriver(port, baud=baud, robot=robot, timeout=timeout, koala_baud=koala_baud)
+        d = self.driver.dialect
+        self.baud = self.driver.baud
+        self.unit = d.speed_unit
+        self.max_units = d.max_units
+        self.pulse = (d.pulse_length, d.pulse_length)
+        self.unit_rate = (d.speed_unit / d.pulse_length,) * 2
+        self._h_time = P.frame_time(len(d.command(d.letters["read_counters"])), self.baud, d.bits_per_char)
         self._last = None
         self._total = [0, 0]
 
     @property
     def speed_limit(self) -> float:
-        """Largest rim speed a set-point can express [m/s] (127 units of 4.5 mm/s)."""
+        """Largest rim speed a set-point can express [m/s] (127 units of 4.5 mm/s; on a
+        Koala 2.5 490 of 1.108 mm/s)."""
         return self.unit * self.max_units
 
     def now(self) -> float:
@@ -469,7 +473,7 @@ class PortRobot:
         return t0
 
     def read(self) -> tuple[float, int, int]:
-        """``H``: (time the robot took it [s], left, right counters [pulses], unwrapped)."""
+        """``H`` (2.5: ``P``): (time the robot took it [s], left, right counters [pulses], unwrapped)."""
         import time
         t0 = time.monotonic()
         left, right = self.driver.read_counters()

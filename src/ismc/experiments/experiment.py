@@ -562,7 +562,7 @@ def _run_emulate(exp: Experiment, *, echo, **_) -> int:
         except OSError as exc:
             raise ParameterError(f"emulator.link: cannot create the emulator at {opt.link!r}: "
                                  f"{' '.join(str(exc).split())}") from None
-        echo(f"koala emulator ({emu.dialect.title}): {opt.link} -> {os.readlink(opt.link)}, {emu.baud} baud "
+        echo(f"koala emulator: {opt.link} -> {os.readlink(opt.link)}, a {emu.dialect.title}, {emu.baud} baud "
              f"modelled, {len(exp.world.walls)} walls, {len(exp.world.obstacles)} obstacles; Ctrl-C to stop")
         code = 0
         try:

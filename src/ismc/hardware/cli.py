@@ -128,7 +128,7 @@ def _emulator(args) -> int:
         args.parser.error(f"cannot create the emulator at {args.link!r}: {' '.join(str(exc).split())}")
     import os
     framing = "8-N-2" if emu.dialect.stop_bits == 2 else "8-N-1"
-    print(f"koala emulator ({emu.dialect.title}): {args.link} -> {os.readlink(args.link)}, {emu.baud} "
+    print(f"koala emulator: {args.link} -> {os.readlink(args.link)}, a {emu.dialect.title}, {emu.baud} "
           f"baud {framing} modelled"
           + (f", faults {', '.join(args.fault)}" if args.fault else "") + "; Ctrl-C to stop", flush=True)
     try:

@@ -112,6 +112,9 @@ class Dialect:
         """`format_reply` ended as this dialect ends its replies."""
         return format_reply(letter, *values)[:-len(REPLY_END)] + self.reply_end
 
+    def __repr__(self) -> str:
+        return f"<Dialect {self.name}: {self.title}>"
+
 
 #: The pre-2.5 Koala (K-Team's 1999-2001 manuals and the clients of docs/hardware.md).
 KOALA = Dialect(

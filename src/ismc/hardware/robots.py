@@ -10,12 +10,13 @@ drive rehearses against.
   distance 250 mm (KOALA_WHEELS_DISTANCE); speed orders up to 490 (its manual: "The maximum
   speed order is approximately 490"); the PID's default gains 10, 3, 1 and a PWM of +-2940
   counts (the manual's "L" command). How the 2.5's dsPIC scales its PID sum is not documented:
-  the divisor 2**2 is the emulator's choice, the power of two that gives Ki = 3 the integral
-  action of koala-speed's Ki = 800 nearest on a log scale. Per m/s of rim-speed error and per
-  tick the integral adds 3 / (1.108e-3 * 4 * 2940) = 0.23 of full duty, against koala-speed's
-  800 / (4.5e-3 * 4096 * 255) = 0.17 (2**3 would give 0.115); the proportional part is then
-  0.77 of full duty per m/s, against 0.21: the 2.5's loop reacts faster, as its manual says
-  ("The speed modification is made as quick as possible, in an abrupt way").
+  the divisor 2**1 is the emulator's choice. The manual says of the 2.5's speed loop "The
+  speed modification is made as quick as possible, in an abrupt way"; per m/s of rim-speed
+  error this divisor makes Kp = 10 give 10 / (1.108e-3 * 2 * 2940) = 1.5 of full duty and
+  Ki = 3 add 0.46 a tick (koala-speed's loop: 0.21 and 0.17): from 100 units a D,0,0 stops
+  the emulated wheels within 0.1 s. With 2**2 or 2**3 the wheels creep at 1-3 pulses per
+  tick for over 2 s after a D,0,0 while the integral unwinds (0.011-mm pulses show a creep
+  the 0.045-mm ones of the older Koala do not), which no description of the 2.5 suggests.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import dataclasses
 from ismc.hardware import protocol as P
 from ismc.models.plant import Plant
 
-KOALA25_PID_SHIFT = 2      # the emulator's choice (module doc)
+KOALA25_PID_SHIFT = 1      # the emulator's choice (module doc)
 KOALA25_PWM_MAX = 2940     # "L": -2940..2940 is -100..100 % PWM (Koala 2.5 manual)
 
 
