@@ -247,6 +247,40 @@ cli("koala-emulator --fault delay:5:1e308", "koala-emulator", "--link", str(TMP 
 cli("koala-emulator --wall 1,2,3", "koala-emulator", "--link", str(TMP / "k"), "--wall", "1,2,3")
 cli("koala-emulator --obstacle 1,1,-0.2", "koala-emulator", "--link", str(TMP / "k"), "--obstacle", "1,1,-0.2")
 cli("koala-emulator --battery 99", "koala-emulator", "--link", str(TMP / "k"), "--battery", "99")
+# --- issue 20: the Koala 2.5 dialect, the world from a file
+cli("drive --stop-distance 10", *DRV, "--stop-distance", "10")
+cli("drive --robot koala3", *DRV, "--robot", "koala3")
+cli("koala-emulator --robot koala3", "koala-emulator", "--link", str(TMP / "k"), "--robot", "koala3")
+cli("identify --port --robot koala3", "identify", "--port", "/nonexistent/koala", "--robot", "koala3")
+(TMP / "world-bad.toml").write_text("[world]\nwalls = [[1.0, 2.0, 3.0]]\n")
+(TMP / "world-none.toml").write_text("[emulator]\nlink = 'x'\n")
+cli("koala-emulator --world: a wall of 3 numbers", "koala-emulator", "--link", str(TMP / "k"), "--world",
+    str(TMP / "world-bad.toml"))
+cli("koala-emulator --world: no [world]", "koala-emulator", "--link", str(TMP / "k"), "--world",
+    str(TMP / "world-none.toml"))
+cli("koala-emulator --world: a missing file", "koala-emulator", "--link", str(TMP / "k"), "--world",
+    str(TMP / "world-missing.toml"))
+from ismc.hardware.world import World  # noqa: E402
+from ismc.hardware.drive import DriveConfig  # noqa: E402
+from ismc.hardware.driver import KoalaDriver  # noqa: E402
+api("World", "walls=[[1, 2, 3]]", lambda: World(walls=[[1.0, 2.0, 3.0]]))
+api("World", "obstacles radius 0", lambda: World(obstacles=[[1.0, 2.0, 0.0]]))
+api("World", "sensor_range=20", lambda: World(sensor_range=20.0))
+api("World", "ambient=2000", lambda: World(ambient=2000))
+api("DriveConfig", "robot='koala3'", lambda: DriveConfig(robot="koala3"))
+api("DriveConfig", "stop_distance=10", lambda: DriveConfig(robot="koala25", stop_distance=10))
+api("KoalaDriver", "robot='koala3'", lambda: KoalaDriver("/nonexistent/koala", robot="koala3"))
+api("KoalaDriver", "check_version=False without robot", lambda: KoalaDriver("/nonexistent/koala", check_version=False))
+for name, text in [("emulate: a wall of 3 numbers", 'kind = "emulate"\nout = "o"\n[emulator]\nlink = "k"\n[world]\nwalls = [[1.0, 2.0, 3.0]]\n'),
+                   ("emulate: obstacle radius -1", 'kind = "emulate"\nout = "o"\n[emulator]\nlink = "k"\n[world]\nobstacles = [[1.0, 2.0, -1.0]]\n'),
+                   ("emulate: robot koala3", 'kind = "emulate"\nout = "o"\n[emulator]\nlink = "k"\nrobot = "koala3"\n'),
+                   ("emulate: battery 31", 'kind = "emulate"\nout = "o"\n[emulator]\nlink = "k"\nbattery = 31\n'),
+                   ("emulate: fault delay:5:1e308", 'kind = "emulate"\nout = "o"\n[emulator]\nlink = "k"\nfaults = ["delay:5:1e308"]\n'),
+                   ("emulate: no link", 'kind = "emulate"\nout = "o"\n[emulator]\nrobot = "koala"\n'),
+                   ("simulate with a [world]", 'kind = "simulate"\nout = "o"\n[world]\nwalls = []\n')]:
+    f = TMP / f"{name.replace(' ', '_').replace(':', '')}.toml"
+    f.write_text(text)
+    cli(f"run: {name}", "run", str(f))
 B = ["batch", "--controller", "pid", "--t-end", "1", "--out", out]
 for extra in (["--runs", "0"], ["--runs", "1e3"], ["--runs", "1000000000"], ["--runs", "2", "--chunk-size", "1e12"],
               ["--runs", "2", "--chunk-size", "1000000000000"], ["--runs", "2", "--chunk-size", "0"],
