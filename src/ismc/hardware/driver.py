@@ -36,6 +36,8 @@ KOALA_BAUD = 9600       # the rate a pre-2.5 Koala is tried at when none is give
 
 class KoalaDriver:
     """A Koala on the serial port `port` (any pyserial URL), in the dialect it answers ``B`` in.
+    After connect, `dialect` is the robot's `protocol.Dialect`, `baud` the line's rate and
+    `version` its answer to ``B``.
 
     Parameters
     ----------
@@ -60,8 +62,6 @@ class KoalaDriver:
         `robot` (the dialect cannot be learnt then).
     koala_baud : int
         The pre-2.5 Koala's rate when `baud` is None (default 9600, its factory setting).
-
-    Attributes: `dialect` (`protocol.Dialect`), `baud`, `version`.
 
     Examples
     --------
