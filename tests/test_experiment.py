@@ -119,7 +119,7 @@ BAD = [
      r"^:4: config\.initial_pose must be 3 finite numbers"),
     ('kind = "simulate"\nout = "x"\n[config.plant.link]\ncommand_latency = 0.06\n',
      r"^:4: config\.plant\.link\.command_latency must be in \[0, Ts\)"),
-    ('kind = "simulat"\nout = "x"\n', r"^:1: kind must be one of simulate, campaign, reproduce, compare, tune; got 'simulat'$"),
+    ('kind = "simulat"\nout = "x"\n', r"^:1: kind must be one of simulate, campaign, reproduce, compare, tune, emulate; got 'simulat'$"),
     ('kind = "simulate"\n', r"^: out must be the result directory"),
     ('kind = "simulate"\nout = "x"\nseed = 3\n', r"^:3: seed is not a key of an experiment"),
     ('kind = "reproduce"\nout = "x"\n[config]\nt_end = 2.0\n', r"^:3: config is not used by kind = 'reproduce'"),
