@@ -262,3 +262,34 @@ def test_libkoalas_own_parsing_accepts_every_reply_of_the_emulated_2_5(tmp_path)
     assert out["Q"][1:] == ["V", "0"] and out["?"][1:] == ["0"]
     assert out["E0"] == ["0", "0", "0"]
     assert emu.state()["gains"] == (10.0, 3.0, 1.0)
+
+
+def test_identify_port_finds_a_koala_25_and_measures_its_lag(tmp_path, capsys):
+    """`ismc identify --port` on an emulated 2.5 (no --baud: 115200 8-N-1) whose loop is a
+    first-order lag of tau = 30 ms taken at its 10-ms ticks: T = tau + the D command's line
+    time at 115200 8-N-1 + the wait for the next tick (5 ms on average, under 10), + 3 ms of
+    real-time jitter, as the pre-2.5 test in test_identify.py; the ramps are in the 2.5's
+    units (1.108 mm/s), the counters read with P."""
+    import dataclasses
+
+    from ismc.cli import main as ismc_main
+    from ismc.control.identify import Identification
+
+    base = robot_plant("koala25")
+    lag = dataclasses.replace(base, speed_interface=dataclasses.replace(base.speed_interface, loop="lag",
+                                                                          lag_time=0.03))
+    with KoalaEmulator(robot="koala25", plant=EmulatedPlant(lag)) as emu:
+        out_file = tmp_path / "lead.json"
+        try:
+            code = ismc_main(["identify", "--port", emu.port, "--robot", "koala25", "--out", str(out_file)])
+        except SystemExit as exc:
+            code = exc.code
+        assert code == 0, capsys.readouterr().err
+        assert emu.wait_stopped()
+        sent = [c for _, c, _ in emu.log]
+        assert sent[0] == b"B" and b"P" in sent and b"H" not in sent
+        peak = max(abs(int(c.split(b",")[1])) for c in sent if c.startswith(b"D,"))
+    ident = Identification.load(out_file)
+    line = P.frame_time(len(K.command("D", 300, 300)), 115200, K.bits_per_char)
+    assert 0.03 + line <= ident.ramp_lag <= 0.03 + line + 0.010 + 0.003, ident
+    assert 300 <= peak <= 310   # the default 0.34 m/s peak in units of 1.108 mm/s: 307
