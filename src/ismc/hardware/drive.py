@@ -472,7 +472,8 @@ def save_drive(run: DriveRun, directory) -> None:
             "state columns (x ... tau_l)": "NaN: the true state of a real robot is not known",
             "y1, y2, e1, e2": "measured: from odometry, what the controller saw",
             "cmd_r, cmd_l": f"the rim speeds sent, whole units of {run.config.dialect.speed_unit * 1e3:.4g} mm/s, in m/s",
-            "config.plant": "the model the run is rehearsed on (koala-speed), not an identification of this robot",
+            "config.plant": (f"the model the run is rehearsed on (ismc.hardware.robots.plant({run.config.robot!r})), "
+                             "not an identification of this robot"),
         },
         "feasibility": run.config.feasibility(),
     })

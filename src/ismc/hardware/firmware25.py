@@ -44,6 +44,9 @@ other letter, a wrong argument count or an argument out of range. ``J``'s curren
 kept, not modelled. The accelerometer reads 1 g down (16384 counts, libkoala's KOALA_ACCEL_G),
 the gyroscope the yaw rate from the wheel speeds (66 mdeg/s a count, KOALA_GYRO_DEG_S), the
 magnetometer a horizontal field of 200 mGauss turning with the heading (the emulator's).
+Argument ranges no source gives are the emulator's: speeds 16-bit (-32768..32767; the
+manual's largest useful order is about 490), positions and encoders 32-bit, ``J``'s first
+five values 0..32767, ``S``'s outputs 0..15 and 0..255.
 """
 from __future__ import annotations
 
