@@ -52,10 +52,14 @@ bench-full: $(STAMP)
 docs: $(DOCS_STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
-# Mutation testing of the core numerics on a seeded random sample (docs/testing.md): one core,
-# one mutant at a time, each with fresh numba and kernel caches. Not part of `make test`.
-#   make mutation MUTANTS=120 MUTATION_SEED=20261216
+# Mutation testing of the core numerics on seeded random samples (docs/testing.md): the whole
+# unmutated suite is mapped once (coverage and compiled calls per test; it also warms the
+# caches), then each mutant runs the tests that run its line, from the warm caches minus what
+# it makes stale. One mutant at a time, one thread. Not part of `make test`.
+#   make mutation                                        # 120 mutants, seeds 20261216 then 20261224
+#   make mutation MUTANTS=40 MUTATION_SEEDS=7 MUTATION_ARGS="--budget 300"
 MUTANTS ?= 120
-MUTATION_SEED ?= 20261216
+MUTATION_SEEDS ?= 20261216 20261224
+MUTATION_ARGS ?=
 mutation: $(MUTATION_STAMP)
-	NUMBA_NUM_THREADS=1 $(BIN)/python mutation/run.py --sample $(MUTANTS) --seed $(MUTATION_SEED)
+	NUMBA_NUM_THREADS=1 $(BIN)/python mutation/run.py --sample $(MUTANTS) $(foreach s,$(MUTATION_SEEDS),--seed $(s)) $(MUTATION_ARGS)

@@ -7,21 +7,27 @@
 2. a random sample of that population, drawn with `random.Random(seed)` from the mutants sorted
    by (file, operator, occurrence), so the same seed, sources and cosmic-ray version give the
    same sample; the rest is marked skipped in the session;
-3. a baseline: the test command on the unmutated sources must pass, and its time sets the
-   per-mutant timeout (TIMEOUT_FACTOR times it);
-4. each sampled mutant: cosmic-ray writes it into the source file, runs `mutation/test_command.py`
-   (fresh numba cache and kernel directory, one thread, pytest -x on the focused tests), and
-   restores the file;
+3. the map (`mutation/covmap.py`), once per state of the sources and shared by every seed: the
+   whole unmutated suite runs once under a recorder that notes, per test, the Python lines it
+   executes (coverage.py) and the compiled functions it calls; the same run leaves the warm
+   numba and kernel caches behind;
+4. each sampled mutant: its tests are the passing tests that run its line (`covmap.select`),
+   cheapest and most direct first; cosmic-ray writes the mutant into the source file, runs
+   `mutation/test_command.py` (the warm caches minus every entry the mutant can make stale, one
+   thread, pytest -x on those tests), and restores the file; the timeout is TIMEOUT_FACTOR times
+   the tests' measured time (with what their kernels cost to compile) plus MIN_TIMEOUT_S;
 5. the report: killed / survived / timeouts / incompetent, the score, the wall time, and every
    survivor with its diff, into SESSION/report.md (and on stdout).
 
-The session (SESSION/session.sqlite) keeps each result as it comes: `--resume` continues an
+Several seeds run one after the other (`--seed A --seed B`), each in its own session
+(.mutation/seed-N/), on one map. The session (SESSION/session.sqlite) keeps each result as it comes: `--resume` continues an
 interrupted run. The sources are checked byte for byte after the run (cosmic-ray restores each
 mutated file; if anything is left mutated it is put back and the run fails).
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import random
@@ -33,6 +39,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "mutation"))
+import covmap  # noqa: E402  (puts this checkout's src/ first on sys.path)
 
 #: The core numerics (issue 11 part 7). Left out, with the reason in docs/testing.md: the
 #: traction layer (optional in the issue; its kernel is the slowest to compile) and the kernel
@@ -67,8 +75,8 @@ EXCLUDED_OPERATORS = (
     r"core/RemoveDecorator$",
 )
 
-TIMEOUT_FACTOR = 3.0     # a mutant may take this many times the baseline before it is stopped
-MIN_TIMEOUT_S = 120.0
+TIMEOUT_FACTOR = 3.0     # a mutant may take this many times its tests' expected time ...
+MIN_TIMEOUT_S = 60.0     # ... plus this (a loaded machine, the process start-up)
 
 
 def _config(session: Path, timeout: float) -> Path:
@@ -117,18 +125,6 @@ def _init(session: Path, cfg: Path, n: int, seed: int) -> None:
           f"population {len(kept)}; sample {len(sample)} drawn with seed {seed}", flush=True)
 
 
-def _baseline(tmp: Path) -> float:
-    env = dict(os.environ, ISMC_MUTATION_TMP=str(tmp))
-    start = time.monotonic()
-    proc = subprocess.run([sys.executable, str(ROOT / "mutation" / "test_command.py")], cwd=ROOT,
-                          env=env, capture_output=True, text=True)
-    took = time.monotonic() - start
-    if proc.returncode != 0:
-        sys.exit("mutation: the baseline (unmutated sources) fails, fix that first:\n" + proc.stdout[-4000:])
-    print(f"mutation: baseline passes in {took:.1f} s", flush=True)
-    return took
-
-
 def _where(item) -> str:
     m = item.mutations[0]
     return f"{Path(m.module_path).relative_to('src/ismc')}:{m.start_pos[0]}"
@@ -147,7 +143,7 @@ def _killer(output: str) -> str:
     return "timeout" if output == "timeout" else "?"
 
 
-def _outcome(result) -> str:
+def _outcome(result, plan=None) -> str:
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
     if result.worker_outcome == WorkerOutcome.SKIPPED:
@@ -156,22 +152,50 @@ def _outcome(result) -> str:
         return "incompetent"
     if result.test_outcome == TestOutcome.SURVIVED:
         return "survived"
-    return "timeout" if result.output == "timeout" else "killed"
+    if result.output == "timeout":
+        # stopped by --budget before its tests' expected time: not a kill, not a proven survivor
+        return "unfinished" if plan and plan.get("capped") else "timeout"
+    return "killed"
 
 
-def _execute(session: Path, timeout: float, retest_survivors: bool = False, where: str = "") -> None:
+def _plan(cmap: dict, item) -> dict:
+    """What one mutant runs: its tests in order, the files whose caches it makes stale, the
+    expected time of the tests and of the kernels they compile (for the timeout)."""
+    m = item.mutations[0]
+    line = m.start_pos[0]
+    tests = covmap.select(cmap, str(m.module_path), line)
+    kind = covmap.line_kinds(ROOT / m.module_path).get(line, "module")
+    kernels = set()
+    for t in tests:
+        kernels |= set(cmap.get("kernels_used", {}).get(t, ()))
+    expected = sum(cmap["tests"][t][0] for t in tests) + covmap.COMPILE_S * len(kernels)
+    return {"tests": tests, "kind": kind, "expected_s": expected,
+            "dependents": sorted(str(f) for f in _dependents(str(m.module_path)))}
+
+
+@functools.lru_cache(maxsize=None)
+def _dependents(module_path: str):
+    return covmap.dependents(ROOT / module_path)
+
+
+def _execute(session: Path, mdir: Path, retest_survivors: bool = False, where: str = "",
+             budget: float | None = None) -> None:
     """Run the pending mutants (or, with retest_survivors, the survivors again), in a fixed order."""
     from cosmic_ray.mutating import mutate_and_test
     from cosmic_ray.work_db import WorkDB, use_db
 
+    cmap = json.loads((mdir / "map.json").read_text())
     times_path = session / "times.json"
     times = json.loads(times_path.read_text()) if times_path.exists() else {}
-    os.environ["ISMC_MUTATION_TMP"] = str(session / "tmp")
-    cmd = f"{sys.executable} {ROOT / 'mutation' / 'test_command.py'}"
+    plans_path = session / "plans.json"
+    plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
+    specs = session / "specs"
+    specs.mkdir(exist_ok=True)
     with use_db(session / "session.sqlite", WorkDB.Mode.open) as db:
         if retest_survivors:
             pending = sorted((w for w, r in db.completed_work_items
-                              if _outcome(r) == "survived" and where in _where(w)), key=_key)
+                              if _outcome(r, plans.get(w.job_id)) in ("survived", "unfinished")
+                              and where in _where(w)), key=_key)
             total, done = len(pending), 0
         else:
             # in a seeded random order: the mutants done when a run is cut short are a random
@@ -180,22 +204,45 @@ def _execute(session: Path, timeout: float, retest_survivors: bool = False, wher
             random.Random(json.loads((session / "meta.json").read_text())["seed"]).shuffle(pending)
             total = len(pending) + sum(1 for _, r in db.completed_work_items if _outcome(r) != "skipped")
             done = total - len(pending)
-        sys.path.insert(0, str(ROOT / "mutation"))
-        from test_command import tests_for
-
         for item in pending:
             start = time.monotonic()
-            tests = " ".join(tests_for(item.mutations[0].module_path))
-            result = mutate_and_test(item.mutations, f"{cmd} {tests}", timeout)
+            plan = _plan(cmap, item)
+            spec = specs / f"{item.job_id}.json"
+            spec.write_text(json.dumps({"warm": str(mdir / "warm"), "work": str(session.parent / "work"),
+                                        **plan}))
+            if plan["tests"]:
+                cmd = f"{sys.executable} {ROOT / 'mutation' / 'test_command.py'} {spec}"
+            else:   # no test runs this line: a survivor, without running anything
+                cmd = f"{sys.executable} -c \"print('no test runs this line')\""
+            natural = TIMEOUT_FACTOR * plan["expected_s"] + MIN_TIMEOUT_S
+            timeout = min(natural, budget) if budget else natural
+            result = mutate_and_test(item.mutations, cmd, timeout)
             took = time.monotonic() - start
             db.set_result(item.job_id, result)
             times[item.job_id] = took
+            plans[item.job_id] = {"n_tests": len(plan["tests"]), "kind": plan["kind"],
+                                  "expected_s": round(plan["expected_s"], 1), "uptime": os.getloadavg()[0],
+                                  "capped": timeout < natural}
             times_path.write_text(json.dumps(times))
-            shutil.rmtree(session / "tmp", ignore_errors=True)
+            plans_path.write_text(json.dumps(plans))
             done += 1
             m = item.mutations[0]
-            print(f"[{done}/{total}] {_outcome(result):<11} {took:6.1f} s  {_where(item)}  "
-                  f"{m.operator_name.removeprefix('core/')}  {_diff_lines(result.diff)[:100]}", flush=True)
+            print(f"[{done}/{total}] {_outcome(result, plans[item.job_id]):<11} {took:6.1f} s  {len(plan['tests']):4d} tests  "
+                  f"{_where(item)}  {m.operator_name.removeprefix('core/')}  {_diff_lines(result.diff)[:80]}",
+                  flush=True)
+
+
+def _note(outcome: str, result) -> str:
+    """Why a survivor is not a plain survivor: no test runs its line, or its compiled code was
+    never rebuilt (the line is compiled but no selected test compiled code holding it)."""
+    out = result.output or ""
+    if outcome != "survived":
+        return ""
+    if "no test runs this line" in out:
+        return "no test runs this line"
+    if "compiled code rebuilt: no" in out:
+        return "compiled code not rebuilt"
+    return ""
 
 
 def report(session: Path) -> dict:
@@ -204,82 +251,110 @@ def report(session: Path) -> dict:
 
     meta = json.loads((session / "meta.json").read_text())
     times = json.loads((session / "times.json").read_text()) if (session / "times.json").exists() else {}
+    plans = json.loads((session / "plans.json").read_text()) if (session / "plans.json").exists() else {}
     with use_db(session / "session.sqlite", WorkDB.Mode.open) as db:
-        rows = sorted(((_outcome(r), w, r) for w, r in db.completed_work_items if _outcome(r) != "skipped"),
-                      key=lambda x: _key(x[1]))
-    count = {k: sum(1 for o, _, _ in rows if o == k) for k in ("killed", "survived", "timeout", "incompetent")}
-    judged = count["killed"] + count["survived"]
+        rows = sorted(((_outcome(r, plans.get(w.job_id)), w, r) for w, r in db.completed_work_items
+                       if _outcome(r) != "skipped"), key=lambda x: _key(x[1]))
+    count = {k: sum(1 for o, _, _ in rows if o == k)
+             for k in ("killed", "survived", "unfinished", "timeout", "incompetent")}
+    judged = count["killed"] + count["survived"] + count["unfinished"]
     score = count["killed"] / judged if judged else float("nan")
     wall = sum(times.values())
+    done = [times[w.job_id] for _, w, _ in rows if w.job_id in times]
+    median = sorted(done)[len(done) // 2] if done else float("nan")
     lines = [f"# Mutation run: seed {meta['seed']}, {len(rows)} of {meta['sample']} sampled mutants done "
              f"(population {meta['population']})", "",
-             f"- killed {count['killed']}, survived {count['survived']}, timeouts {count['timeout']}, "
+             f"- killed {count['killed']}, survived {count['survived']}, unfinished (stopped by --budget, "
+             f"counted as not killed) {count['unfinished']}, timeouts {count['timeout']}, "
              f"incompetent {count['incompetent']}",
-             f"- score = killed / (killed + survived) = {count['killed']} / {judged} = {100 * score:.1f} % "
+             f"- score = killed / (killed + survived + unfinished) = {count['killed']} / {judged} = "
+             f"{100 * score:.1f} % "
              f"(timeouts and incompetent mutants are left out of both; counted as killed: "
              f"{100 * (count['killed'] + count['timeout']) / max(1, judged + count['timeout']):.1f} %)",
-             f"- time in mutants: {wall / 60:.1f} min, {wall / max(1, len(times)):.1f} s per mutant", "",
-             "| outcome | where | operator | mutation | killed by | s |", "|---|---|---|---|---|---|"]
+             f"- time in mutants: {wall / 60:.1f} min, {wall / max(1, len(done)):.1f} s per mutant "
+             f"(median {median:.1f} s)", "",
+             "| outcome | where | operator | mutation | tests | killed by | s | load |",
+             "|---|---|---|---|---|---|---|---|"]
     for o, w, r in rows:
         m = w.mutations[0]
-        killer = _killer(r.output) if o in ("killed", "timeout") else ""
+        killer = _killer(r.output) if o in ("killed", "timeout") else _note(o, r)
         diff = _diff_lines(r.diff).replace("|", "\\|")
-        lines.append(f"| {o} | {_where(w)} | {m.operator_name.removeprefix('core/')} | `{diff}` | {killer} | "
-                     f"{times.get(w.job_id, float('nan')):.0f} |")
+        plan = plans.get(w.job_id, {})
+        lines.append(f"| {o} | {_where(w)} | {m.operator_name.removeprefix('core/')} | `{diff}` | "
+                     f"{plan.get('n_tests', '')} | {killer} | {times.get(w.job_id, float('nan')):.0f} | "
+                     f"{plan.get('uptime', float('nan')):.1f} |")
     text = "\n".join(lines) + "\n"
     (session / "report.md").write_text(text)
     print("\n".join(lines[:6]))
     for o, w, r in rows:
         if o == "survived":
             print(f"  survived: {_where(w)}  {w.mutations[0].operator_name.removeprefix('core/')}  "
-                  f"{_diff_lines(r.diff)}")
+                  f"{_diff_lines(r.diff)}  {_note(o, r)}")
     return {**count, "score": score, "wall_s": wall, **meta}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sample", type=int, default=120, help="how many mutants to draw (default 120)")
-    ap.add_argument("--seed", type=int, default=20261216, help="seed of the draw (default 20261216)")
-    ap.add_argument("--session", type=Path, default=ROOT / ".mutation", help="session directory")
-    ap.add_argument("--resume", action="store_true", help="continue the session's pending mutants")
+    ap.add_argument("--seed", type=int, action="append",
+                    help="seed of the draw; repeat for several samples, run one after the other "
+                         "(default 20261216)")
+    ap.add_argument("--root", type=Path, default=ROOT / ".mutation",
+                    help="where the map, the warm caches and the sessions (seed-N/) live")
+    ap.add_argument("--resume", action="store_true", help="continue the sessions' pending mutants")
     ap.add_argument("--retest-survivors", action="store_true",
-                    help="run the session's surviving mutants again (after tests were added)")
+                    help="run the sessions' surviving mutants again (after tests were added)")
     ap.add_argument("--where", default="", help="with --retest-survivors: only those at FILE:LINE containing this")
-    ap.add_argument("--report", action="store_true", help="only print the session's report")
+    ap.add_argument("--report", action="store_true", help="only print the sessions' reports")
+    ap.add_argument("--budget", type=float, default=None,
+                    help="stop a mutant after this many seconds (reported as unfinished, counted as not "
+                         "killed); default: no budget, each mutant runs its whole selection")
     args = ap.parse_args(argv)
+    seeds = args.seed or [20261216]
+    if args.sample < 1:
+        print(f"mutation: --sample must be at least 1, got {args.sample}", file=sys.stderr)
+        return 2
+    if args.budget is not None and not args.budget > 0:
+        print(f"mutation: --budget must be > 0 s, got {args.budget}", file=sys.stderr)
+        return 2
     try:
         import cosmic_ray  # noqa: F401
     except ImportError:
         sys.exit("mutation: cosmic-ray is not installed: `make mutation` installs it (pip install -e '.[mutation]')")
-    session = args.session.resolve()
+    root = args.root.resolve()
+    sessions = [root / f"seed-{s}" for s in seeds]
     if args.report:
-        report(session)
+        for session in sessions:
+            report(session)
         return 0
-    session.mkdir(parents=True, exist_ok=True)
+    root.mkdir(parents=True, exist_ok=True)
     before = _sources()
     started = time.monotonic()
-    if not (args.resume or args.retest_survivors):
-        _init(session, _config(session, 0.0), args.sample, args.seed)
-    meta_path = session / "meta.json"
-    meta = json.loads(meta_path.read_text())
-    if "baseline_s" in meta and (args.resume or args.retest_survivors):
-        took = meta["baseline_s"]    # measured when the session began
-    else:
-        took = _baseline(session / "tmp")
-        meta_path.write_text(json.dumps({**meta, "baseline_s": took}, indent=1))
-    timeout = max(MIN_TIMEOUT_S, TIMEOUT_FACTOR * took)
-    print(f"mutation: timeout {timeout:.0f} s per mutant", flush=True)
+    results = []
     try:
-        _execute(session, timeout, args.retest_survivors, args.where)
+        mdir = covmap.build(root, log=lambda s: print(s, flush=True))
+        cmap = json.loads((mdir / "map.json").read_text())
+        failed = sorted(t for t, (_, o) in cmap["tests"].items() if o != "passed")
+        print(f"mutation: map of {len(cmap['tests'])} tests ({len(failed)} not passing, left out of every "
+              f"selection), built in {cmap['built_s'] / 60:.1f} min", flush=True)
+        if cmap.get("tests_hash") != covmap.tests_hash():
+            print("mutation: the tests changed since the map was built: new tests are not selected "
+                  f"(remove {mdir} to map again)", flush=True)
+        for seed, session in zip(seeds, sessions):
+            session.mkdir(parents=True, exist_ok=True)
+            if not (args.resume or args.retest_survivors):
+                _init(session, _config(session, 0.0), args.sample, seed)
+            _execute(session, mdir, args.retest_survivors, args.where, args.budget)
+            results.append(report(session))
     finally:
         changed = [p for p, text in _sources().items() if text != before[p]]
         for p in changed:
             (ROOT / p).write_bytes(before[p])
         if changed:
             sys.exit(f"mutation: {changed} were left mutated; their sources have been put back")
-    numbers = report(session)
-    print(f"mutation: wall time {(time.monotonic() - started) / 60:.1f} min; report in {session / 'report.md'}")
-    return 0 if numbers["survived"] == 0 or numbers["score"] >= 0.9 else 1
+    print(f"mutation: wall time {(time.monotonic() - started) / 60:.1f} min; reports in "
+          f"{', '.join(str(s / 'report.md') for s in sessions)}")
+    return 0 if all(r["survived"] == 0 or r["score"] >= 0.9 for r in results) else 1
 
 
 if __name__ == "__main__":

@@ -1,91 +1,113 @@
 """The test command cosmic-ray runs for one mutant (`make mutation`, docs/testing.md).
 
-Every mutant gets a fresh, empty numba cache (NUMBA_CACHE_DIR) and a fresh directory for the
-generated kernels (ISMC_KERNEL_DIR). Both are needed: numba's on-disk cache of a function is
-keyed on the source file of that function alone, so a function that inlines a mutated function
-of another file (every kernel does) would otherwise be loaded from a cache compiled before the
-mutation, and the mutant would never run. The generated kernels are named by a hash of every
-source they compile in, so they would be regenerated anyway; a fresh directory keeps the runs
-apart and lets the directory be removed afterwards.
+    python mutation/test_command.py SPEC.json
 
-One thread (NUMBA_NUM_THREADS=1), one pytest process, no xdist, `-x`: the first failing test
-kills the mutant. Exit status 0 means the mutant survived.
+SPEC (written by `mutation/run.py` for each mutant) names the mutated file, its dependents (the
+ismc files whose import closure holds it), the warm cache directory and the tests to run, in
+order (`mutation/covmap.select`). Exit status 0 means the mutant survived.
 
-Environment: ISMC_MUTATION_TMP, the parent of the per-mutant directories (default: the system
-temporary directory; `mutation/run.py` points it into its session directory and removes what a
-timed-out run, killed with its process group, could not remove itself).
+The caches. Each mutant starts from a copy (hard links) of the warm caches the unmutated map
+run left behind, at the same fixed paths (numba keys its cache directories on the source
+file's directory), minus what the mutant can make stale:
+
+- numba's disk cache of a function is keyed on the *content* of that function's own file
+  (numba >= 0.59 stamps it with a sha256 of the file), so the mutated file's own entries are
+  stale and recompiled anyway; but a function compiled in another file that calls or inlines
+  a function of the mutated file keeps its cached machine code, mutant unseen. So the entries
+  of every dependent file are left out of the copy: that code is compiled afresh, with the
+  mutant in it;
+- a generated kernel's file name hashes every source it compiles in
+  (`ismc.simulation.kernel.specialize`): a mutant of any of them gives the kernel a new name, a
+  new file and a fresh compile; the kernels of other sources (another law's) stay warm, as
+  their code does not contain the mutated file.
+
+Both copies are hard links: numba and `specialize` write their files to a temporary name and
+rename it over the old one, so a test never writes into the warm files. After the tests, the
+command prints whether the mutant's compiled code was really rebuilt (a fresh cache entry of a
+dependent file or a kernel that is not in the warm set): `run.py` reports a survivor whose
+line is compiled and whose code was not rebuilt as not executed, never as a survivor.
+
+One thread (NUMBA_NUM_THREADS=1), one pytest process, `-x`: the first failing test kills the
+mutant; ISMC_TEST_PRECOMPILE=0: the session does not compile the standard set (the mutant's
+tests compile what they need).
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: The focused test set, fastest and most discriminating first (with -x the first failure ends
-#: the run). Chosen by measuring which files kill mutants of the target modules and what each
-#: costs with cold numba caches (docs/testing.md).
-TESTS = (
-    "tests/test_references.py",      # cold: 1.6 s
-    "tests/test_model.py",           # 1.7 s
-    "tests/test_linearization.py",   # 3.4 s
-    "tests/test_mutation_gaps.py",   # 17 s (three kernels)
-    "tests/test_integrator.py",      # 8 s
-    "tests/test_layers.py",          # 43 s
-    "tests/test_speed_path.py",      # 24 s
-    "tests/test_controllers.py",     # 54 s
-    "tests/test_traction.py",        # 8 s (the traction branches of the kernel templates)
-)
+
+def _cache_subpath(py_file: str) -> str:
+    """numba's cache directory name for a source file's functions (NUMBA_CACHE_DIR layout)."""
+    from numba.core.caching import _CacheLocator
+
+    return _CacheLocator.get_suitable_cache_subpath(py_file)
 
 
-#: Which of TESTS can see a mutant of each target (the rest cannot run its code, or only
-#: through what the listed files already check): run.py passes these to the command per mutant,
-#: so a killed mutant costs its first failing file and a survivor only its module's files.
-#: Cheaper than the whole set for every mutant (163 s cold on the shared machine) and
-#: conservative: a file left out can only miss a kill, so the score is a lower bound.
-SELECTION = {
-    "simulation/metrics.py": ("tests/test_mutation_gaps.py",),
-    "references/trajectories.py": ("tests/test_references.py", "tests/test_mutation_gaps.py"),
-    "control/linearization.py": ("tests/test_linearization.py", "tests/test_model.py",
-                                 "tests/test_mutation_gaps.py", "tests/test_controllers.py"),
-    "control/command.py": ("tests/test_mutation_gaps.py", "tests/test_layers.py", "tests/test_speed_path.py"),
-    "control/laws/pid.py": ("tests/test_mutation_gaps.py", "tests/test_controllers.py"),
-    "control/laws/ismc.py": ("tests/test_mutation_gaps.py", "tests/test_controllers.py"),
-    "models/layers/": ("tests/test_mutation_gaps.py", "tests/test_layers.py", "tests/test_speed_path.py"),
-    "simulation/kernel/integrator.py": ("tests/test_integrator.py", "tests/test_mutation_gaps.py",
-                                        "tests/test_layers.py"),
-    "simulation/kernel/": ("tests/test_mutation_gaps.py", "tests/test_integrator.py", "tests/test_layers.py",
-                           "tests/test_speed_path.py", "tests/test_controllers.py", "tests/test_traction.py"),
-}
+def stale_entries(dependents) -> dict[str, set[str]]:
+    """{numba cache subdirectory: {file stems}} whose cache entries a mutant makes stale."""
+    out: dict[str, set[str]] = {}
+    for f in dependents:
+        out.setdefault(_cache_subpath(f), set()).add(Path(f).stem + ".")
+    return out
 
 
-def tests_for(module_path: str) -> tuple[str, ...]:
-    """The test files for a mutant of module_path (a path under src/ismc/), in TESTS order."""
-    rel = str(module_path).replace("\\", "/").split("src/ismc/", 1)[-1]
-    for prefix, files in SELECTION.items():
-        if rel == prefix or (prefix.endswith("/") and rel.startswith(prefix)):
-            return tuple(t for t in TESTS if t in files)
-    return TESTS
+def prepare(warm: Path, work: Path, dependents) -> int:
+    """work := warm by hard links, without the numba entries of `dependents`. Returns how many
+    entries were left out."""
+    shutil.rmtree(work, ignore_errors=True)
+    stale = stale_entries(dependents)
+    dropped = [0]
+
+    def ignore(directory, names):
+        prefixes = stale.get(Path(directory).name)
+        if not prefixes or Path(directory).parent.name != "numba":
+            return []
+        skip = [n for n in names if n.startswith(tuple(prefixes))]
+        dropped[0] += len(skip)
+        return skip
+
+    if warm.exists():
+        shutil.copytree(warm, work, copy_function=os.link, ignore=ignore)
+    else:
+        work.mkdir(parents=True)
+    return dropped[0]
+
+
+def rebuilt(warm: Path, work: Path, dependents) -> bool:
+    """Did the run compile code that holds the mutant: a numba index of a dependent file, or a
+    generated kernel, that the warm caches did not have?"""
+    stale = stale_entries(dependents)
+    for sub, prefixes in stale.items():
+        d = work / "numba" / sub
+        if d.exists() and any(n.startswith(tuple(prefixes)) and n.endswith(".nbi") for n in os.listdir(d)):
+            return True
+    wk, ck = work / "kernels", warm / "kernels"
+    new = {n for n in os.listdir(wk)} - ({n for n in os.listdir(ck)} if ck.exists() else set()) if wk.exists() else set()
+    return any(n.startswith("ismc_kernel_") and n.endswith(".py") for n in new)
 
 
 def main(argv: list[str]) -> int:
-    tests = argv or list(TESTS)
-    parent = os.environ.get("ISMC_MUTATION_TMP") or None
-    if parent:
-        Path(parent).mkdir(parents=True, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix="ismc-mutant-", dir=parent)
-    env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba"),
-               ISMC_KERNEL_DIR=os.path.join(tmp, "kernels"), NUMBA_NUM_THREADS="1",
-               PYTHONDONTWRITEBYTECODE="1")
-    try:
-        rc = subprocess.call([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                              "--no-header", *tests], cwd=ROOT, env=env)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    spec = json.loads(Path(argv[0]).read_text())
+    warm, work = Path(spec["warm"]), Path(spec["work"])
+    prepare(warm, work, spec["dependents"])
+    args = Path(argv[0]).with_suffix(".args")
+    args.write_text("\n".join(spec["tests"]) + "\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(work / "numba"), ISMC_KERNEL_DIR=str(work / "kernels"),
+               NUMBA_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1", ISMC_TEST_PRECOMPILE="0",
+               PYTHONPATH=str(ROOT / "src"))
+    for k in ("ISMC_MAP_OUT", "ISMC_MAP_TEST"):
+        env.pop(k, None)
+    rc = subprocess.call([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
+                          "--no-header", f"@{args}"], cwd=ROOT, env=env)
+    print(f"mutation-check: compiled code rebuilt: {'yes' if rebuilt(warm, work, spec['dependents']) else 'no'}",
+          flush=True)
     return rc
 
 

@@ -1,0 +1,155 @@
+"""The mutation run's machinery (mutation/covmap.py, mutation/test_command.py): what a mutant
+makes stale, what is kept warm, which lines numba compiles, how tests are selected.
+
+A mutant runs against caches warmed on the unmutated sources (docs/testing.md, "The warm
+caches"); these tests check the rules that make that safe, on the real source tree: numba
+compiles a callee into its caller, so every file whose import closure holds the mutated file
+must lose its cache entries, and nothing else needs to. No numba compile here: the tests read
+sources and move files.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "mutation"))
+covmap = pytest.importorskip("covmap")
+import test_command  # noqa: E402  (mutation/test_command.py)
+
+PKG = ROOT / "src" / "ismc"
+
+
+def test_a_layer_mutant_makes_every_kernel_template_stale_and_no_law():
+    dep = {p.relative_to(PKG).as_posix() for p in covmap.dependents(PKG / "models/layers/friction.py")}
+    # the plant template calls friction_torque; every other template imports the plant (directly or not)
+    assert {"models/layers/friction.py", "simulation/kernel/plant.py", "simulation/kernel/integrator.py",
+            "simulation/kernel/loop.py"} <= dep
+    # a law does not import the friction layer: its cached code cannot hold it
+    assert "control/laws/pid.py" not in dep and "control/laws/ismc.py" not in dep
+
+
+def test_a_law_mutant_makes_the_laws_built_on_it_stale():
+    dep = {p.relative_to(PKG).as_posix() for p in covmap.dependents(PKG / "control/laws/pid.py")}
+    assert {"control/laws/pid.py", "control/laws/ismc.py", "simulation/kernel/flags.py"} <= dep
+    assert "models/layers/friction.py" not in dep
+
+
+def test_the_kernel_hash_covers_every_file_its_code_can_reach():
+    """A generated kernel keeps its warm cache only if its name changes with every source it
+    compiles in: the files its name hashes must include the import closure of the templates and
+    of its law (else a mutant there would run a stale kernel)."""
+    from ismc.simulation.kernel import specialize
+
+    laws_dir = PKG / "control" / "laws"
+
+    def is_law(f):
+        return f.parent == laws_dir and f.name not in ("__init__.py", "base.py")
+
+    templates = set()
+    for name in (*specialize.TEMPLATES, "flags"):
+        templates |= covmap.closure(PKG / "simulation" / "kernel" / f"{name}.py")
+    for law in ("ismc.control.laws.pid", "ismc.control.laws.adaptive_ismc", "ismc.control.laws.discrete_ismc"):
+        hashed = {Path(f).resolve() for f in (*specialize._common_files(), *specialize._law_files(law))}
+        own = covmap.closure(PKG / (law.removeprefix("ismc.").replace(".", "/") + ".py"))
+        # the templates' reach, but their default law (flags.py binds the PID) is replaced in a
+        # generated kernel by the kernel's own law: that one's reach instead
+        reach = {f for f in templates if not is_law(f)} | own
+        missing = sorted(p.relative_to(PKG).as_posix() for p in reach - hashed)
+        assert not missing, (law, missing)
+
+
+def test_line_kinds_tell_compiled_from_python_lines():
+    pid = (PKG / "control/laws/pid.py").read_text().splitlines()
+    kinds = covmap.line_kinds(PKG / "control/laws/pid.py")
+    body = next(i for i, ln in enumerate(pid, 1) if ln.startswith("def integrate_sigma"))
+    post = next(i for i, ln in enumerate(pid, 1) if "def __post_init__" in ln)
+    assert kinds[body + 1] == "compiled"          # inside @njit
+    assert kinds[post + 1] == "python"            # the Params check runs in the interpreter
+    assert kinds[1] == "module"
+    # every line of a kernel template is compiled into the kernels
+    loop = covmap.line_kinds(PKG / "simulation/kernel/loop.py")
+    fold = next(i for i, ln in enumerate((PKG / "simulation/kernel/loop.py").read_text().splitlines(), 1)
+                if ln.startswith("def fold_sample"))
+    assert loop[fold + 2] == "compiled"
+
+
+def test_prepare_leaves_out_exactly_the_stale_entries_and_links_the_rest(tmp_path):
+    warm, work = tmp_path / "warm", tmp_path / "work"
+    stale_file = PKG / "models/layers/friction.py"
+    kept_file = PKG / "control/laws/pid.py"
+    sub_stale = test_command._cache_subpath(str(stale_file))
+    sub_kept = test_command._cache_subpath(str(kept_file))
+    for sub, stem in ((sub_stale, "friction"), (sub_stale, "actuator"), (sub_kept, "pid")):
+        d = warm / "numba" / sub
+        d.mkdir(parents=True, exist_ok=True)
+        (d / f"{stem}.friction_torque-34.py311.nbi").write_text(stem)
+        (d / f"{stem}.friction_torque-34.py311.1.nbc").write_text(stem)
+    (warm / "kernels").mkdir()
+    (warm / "kernels" / "ismc_kernel_abc.py").write_text("# kernel")
+    dropped = test_command.prepare(warm, work, [str(stale_file)])
+    assert dropped == 2
+    assert not list((work / "numba" / sub_stale).glob("friction.*"))
+    assert len(list((work / "numba" / sub_stale).glob("actuator.*"))) == 2
+    kept = work / "numba" / sub_kept / "pid.friction_torque-34.py311.nbi"
+    assert os.stat(kept).st_ino == os.stat(warm / "numba" / sub_kept / kept.name).st_ino   # a hard link
+    assert not test_command.rebuilt(warm, work, [str(stale_file)])
+    # a fresh index of the stale file, or a kernel the warm set lacks, is a rebuild
+    (work / "numba" / sub_stale / "friction.friction_torque-34.py311.nbi").write_text("new")
+    assert test_command.rebuilt(warm, work, [str(stale_file)])
+    os.remove(work / "numba" / sub_stale / "friction.friction_torque-34.py311.nbi")
+    (work / "kernels" / "ismc_kernel_def.py").write_text("# the mutant's kernel")
+    assert test_command.rebuilt(warm, work, [str(stale_file)])
+
+
+def test_select_takes_the_tests_that_run_the_line_cheapest_and_most_direct_first():
+    path = "src/ismc/control/laws/pid.py"
+    lines = (PKG / "control/laws/pid.py").read_text().splitlines()
+    post = next(i for i, ln in enumerate(lines, 1) if "def __post_init__" in ln) + 1
+    body = next(i for i, ln in enumerate(lines, 1) if ln.startswith("def integrate_sigma")) + 1
+    cmap = {"tests": {"slow": [5.0, "passed"], "fast": [0.1, "passed"], "broken": [0.1, "failed"],
+                      "kernel": [0.2, "passed"], "other": [0.1, "passed"]},
+            "py_lines": {path: {str(post): ["slow", "fast", "broken"]}},
+            "compiled": {path: ["kernel", "slow"]},
+            "direct": {path: ["slow"]},
+            "kernels_used": {"kernel": ["ismc_kernel_x.py"]}}
+    # a Python line: who executed it, passing ones only, fastest first
+    assert covmap.select(cmap, path, post) == ["fast", "slow"]
+    # a compiled line: who calls compiled code holding the file; a direct caller first, then
+    # through imports (with its kernel's compile counted in its cost)
+    assert covmap.select(cmap, path, body) == ["slow", "kernel"]
+
+
+def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
+    """The recorder on a real (tiny) test: coverage of a Python line and the dispatcher called."""
+    test = tmp_path / "test_tiny.py"
+    test.write_text("from ismc.control.laws.pid import PID\n\n"
+                    "def test_routh():\n    PID(kp=2.0, ki=3.0, kd=2.0)\n")
+    out = tmp_path / "raw"
+    env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
+               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
+                           "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-2000:]
+    tests = {}
+    for f in out.glob("tests.*.json"):
+        tests.update(json.loads(f.read_text()))
+    assert [v[1] for v in tests.values()] == ["passed"]
+
+    coverage = pytest.importorskip("coverage")
+    cov = coverage.Coverage(data_file=str(out / ".coverage"), config_file=False)
+    cov.combine([str(out)], keep=True)
+    data = cov.get_data()
+    pid = str((PKG / "control/laws/pid.py").resolve())
+    ctx = data.contexts_by_lineno(pid)
+    check = next(i for i, ln in enumerate(Path(pid).read_text().splitlines(), 1) if "if self.ki > 0.0" in ln)
+    assert any(c.endswith("test_routh") for c in ctx.get(check, ())), "the Routh check was not mapped"
+    raise_line = check + 1
+    assert not any(ctx.get(raise_line, ())), "a line the test does not run was mapped to it"
