@@ -163,9 +163,11 @@ def line_kinds(path: Path) -> dict[int, str]:
 
 
 # ------------------------------------------------------------------------------ the build
-def build(session: Path, log=print) -> Path:
+def build(session: Path, log=print, tests: tuple[str, ...] = ()) -> Path:
     """Run the unmutated suite under the recorder; write SESSION/map-<hash>/map.json and leave
-    the warm caches in SESSION/map-<hash>/warm. Returns the map directory (reused if present)."""
+    the warm caches in SESSION/map-<hash>/warm. Returns the map directory (reused if present).
+    `tests`: pytest arguments instead of the whole suite (for trying the machinery on a few
+    files: a map of part of the suite selects from that part only)."""
     mdir = session / f"map-{sources_hash()}"
     if (mdir / "map.json").exists():
         log(f"mutation: coverage map and warm caches of these sources found in {mdir.name}")
@@ -183,7 +185,7 @@ def build(session: Path, log=print) -> Path:
         "warming the caches: the one cold run of these sources")
     start = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
-                           "-n", os.environ.get("ISMC_MAP_WORKERS", "2"), "-m", "not realtime"],
+                           "-n", os.environ.get("ISMC_MAP_WORKERS", "2"), "-m", "not realtime", *tests],
                           cwd=ROOT, env=env, capture_output=True, text=True)
     took = time.monotonic() - start
     tail = proc.stdout.strip().splitlines()[-1:] or [""]

@@ -306,6 +306,9 @@ def main(argv=None) -> int:
                     help="run the sessions' surviving mutants again (after tests were added)")
     ap.add_argument("--where", default="", help="with --retest-survivors: only those at FILE:LINE containing this")
     ap.add_argument("--report", action="store_true", help="only print the sessions' reports")
+    ap.add_argument("--map-tests", nargs="+", default=(), metavar="PYTEST_ARG",
+                    help="map only these tests (pytest arguments) instead of the whole suite: for "
+                         "trying the machinery; the selections are then from those tests only")
     ap.add_argument("--budget", type=float, default=None,
                     help="stop a mutant after this many seconds (reported as unfinished, counted as not "
                          "killed); default: no budget, each mutant runs its whole selection")
@@ -332,7 +335,7 @@ def main(argv=None) -> int:
     started = time.monotonic()
     results = []
     try:
-        mdir = covmap.build(root, log=lambda s: print(s, flush=True))
+        mdir = covmap.build(root, log=lambda s: print(s, flush=True), tests=tuple(args.map_tests))
         cmap = json.loads((mdir / "map.json").read_text())
         failed = sorted(t for t, (_, o) in cmap["tests"].items() if o != "passed")
         print(f"mutation: map of {len(cmap['tests'])} tests ({len(failed)} not passing, left out of every "
