@@ -277,15 +277,36 @@ def select(cmap: dict, module_path: str, line: int, affected_kernels=lambda t: 0
             first |= set(lines.get(str(line), ()))
             chosen |= set(lines.get(str(line), ()))
     chosen &= ok
-    kernels = cmap.get("kernels_used", {})
-    order, paid = [], set()
-    for tier in (sorted(chosen & first), sorted(chosen - first)):
-        todo = list(tier)
-        while todo:
-            def cost(t):
-                return cmap["tests"][t][0] + COMPILE_S * len(set(kernels.get(t, ())) - paid)
-            best = min(todo, key=cost)
-            todo.remove(best)
-            order.append(best)
-            paid |= set(kernels.get(best, ()))
+    return _order(cmap, sorted(chosen & first)) + _order(cmap, sorted(chosen - first))
+
+
+def _order(cmap: dict, tests: list[str]) -> list[str]:
+    """Greedy: always the test whose time plus COMPILE_S per kernel not yet compiled by an
+    earlier test is the least (a heap; a test's cost only falls as kernels get paid)."""
+    import heapq
+
+    uses = {t: frozenset(cmap.get("kernels_used", {}).get(t, ())) for t in tests}
+    by_kernel: dict[str, list[str]] = {}
+    for t, ks in uses.items():
+        for k in ks:
+            by_kernel.setdefault(k, []).append(t)
+    paid: set[str] = set()
+
+    def cost(t):
+        return cmap["tests"][t][0] + COMPILE_S * len(uses[t] - paid)
+
+    heap = [(cost(t), t) for t in tests]
+    heapq.heapify(heap)
+    order, done = [], set()
+    while heap:
+        c, t = heapq.heappop(heap)
+        if t in done or c != cost(t):
+            continue
+        done.add(t)
+        order.append(t)
+        for k in uses[t] - paid:
+            paid.add(k)
+            for other in by_kernel[k]:
+                if other not in done:
+                    heapq.heappush(heap, (cost(other), other))
     return order
