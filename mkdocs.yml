@@ -31,6 +31,7 @@ nav:
       - Testing: testing.md
       - Controllers compared: controllers.md
       - Bad inputs and how they end: errors.md
+  - Command line: cli.md
   - API reference:
       - api/index.md
       - Simulation: api/simulation.md
@@ -40,6 +41,7 @@ nav:
       - Experiments: api/experiments.md
       - Storage (io): api/io.md
       - Report: api/report.md
+      - Plants (MuJoCo): api/plants.md
       - Hardware: api/hardware.md
 
 markdown_extensions:
