@@ -80,7 +80,9 @@ class SimulationResult:
 
     @property
     def state(self) -> np.ndarray:
-        """(T, 9): x, y, theta, v, omega, phi_r, phi_l, tau_r, tau_l (true plant state)."""
+        """(T, 13): the true plant state, `ismc.simulation.layout.STATE_NAMES`: x, y, theta, v, omega,
+        phi_r, phi_l, tau_r, tau_l, then the traction layer's phidot_r, phidot_l, tread_r, tread_l
+        (0 without that layer)."""
         return self.block("state")
 
     @property
