@@ -4,9 +4,9 @@ site_description: Integral sliding mode control of a nonholonomic mobile robot (
 docs_dir: docs
 site_dir: site
 # docs/ is the project's own documentation folder: the site shows its pages in place (nothing is
-# copied); the sweep script that draws docs/figures/ismc_sweep.png is code, not a page
+# copied); the scripts that write its generated pages and figures (make_*.py) are code, not pages
 exclude_docs: |
-  make_sweep.py
+  make_*.py
 
 theme:
   name: material

@@ -105,6 +105,8 @@ SETUP = {
 # set aside (a state the dataset tests make): its command runs, its output is not compared; the
 # other outputs the docs show (sizes, free disk, timings) depend on the machine.
 SERIAL_PORT = "/dev/ttyUSB0"
+#: shell words of the emulator rehearsal (docs/hardware.md), which runs whole under bash
+SHELL = ("until", "kill")
 
 
 @dataclass(frozen=True)
@@ -184,7 +186,17 @@ def _validate(argv) -> None:
     from ismc.cli import _parser
     from ismc.resources import check_output_dir
     args = _parser().parse_args(argv[1:])
-    if args.command == "batch":   # batch_cli.main, up to the plan
+    if args.command == "simulate":   # cli._simulate, up to simulate()
+        from ismc.cli import speed_lead, window
+        from ismc.experiments.scenarios import paper_experiment
+        from ismc.references.trajectories import make_reference
+        if args.out is not None:
+            check_output_dir("--out", args.out)
+        cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control,
+                               reference=make_reference(args.reference), ts=args.ts, t_end=args.t_end,
+                               seed=args.seed, speed_lead=speed_lead(args.speed_lead))
+        cfg.replace(transient_s=window(args.transient, cfg.end_time))
+    elif args.command == "batch":   # batch_cli.main, up to the plan
         from ismc.experiments import batch_cli
         from ismc.experiments import campaign as C
         check_output_dir("--out", args.out, campaign=True)
@@ -238,7 +250,8 @@ def test_every_command_is_run_validated_or_listed_with_a_reason():
     for b in (b for b in ALL if b.lang in ("sh", "console")):
         for argv in commands(b):
             seen.add(key(argv))
-            assert argv[0] == "ismc" or _listed(argv, NOT_RUN) or argv in (["kill", "%1"],), (b.where, argv)
+            assert argv[0] == "ismc" or _listed(argv, NOT_RUN) or b.rel == "docs/hardware.md" and argv[0] in SHELL, \
+                (b.where, argv)
     stale = [c for c in (*VALIDATE, *NOT_RUN) if not any(s == c or s.startswith(c + " ") for s in seen)]
     assert not stale, f"listed but in no block: {stale}"
     firsts = {(b.rel, b.first) for b in ALL if b.lang == "python"}
@@ -253,8 +266,8 @@ def _doc_commands(rel: str) -> list[tuple[Block, list[str]]]:
 
 def _run_or_validate(block: Block, argv: list[str]) -> None:
     text = key(argv)
-    if _listed(argv, NOT_RUN) or argv == ["kill", "%1"] or block.rel == "docs/hardware.md" and "&" in argv:
-        return
+    if _listed(argv, NOT_RUN) or block.rel == "docs/hardware.md" and (argv[0] in SHELL or "&" in argv):
+        return   # the rehearsal's shell lines: the block runs whole in its own (real-time) test
     if "sampled-pd" in argv:   # needs the example package installed: its own test below
         return
     if text in VALIDATE:
@@ -375,6 +388,10 @@ def test_the_validated_commands_are_refused_when_wrong(tmp_path, monkeypatch):
         _validate(["ismc", "tune", "--controller", "ismc", "--gain", "law.nosuch=1:2", "--out", "out/t"])
     with pytest.raises(ParameterError):
         _validate(["ismc", "reproduce", "--t-end", "10", "--transient", "20"])
+    with pytest.raises(ParameterError, match="transient"):
+        _validate(["ismc", "simulate", "--t-end", "10", "--transient", "20"])
+    with pytest.raises(ParameterError, match="speed-lead"):
+        _validate(["ismc", "drive", "--port", "/tmp/none", "--controller", "pid", "--speed-lead", "nosuch.toml"])
 
 
 def test_the_entry_point_snippet_is_the_example_package_s():
@@ -399,10 +416,17 @@ def test_make_demo_is_ismc_reproduce_and_prints_the_readme_table(tmp_path, monke
     assert printed.groups() == row.groups(), (printed.groups(), row.groups())
 
 
+#: why the outside law's two commands are validated, not run, by default
+OUTSIDE_LAW_COST = ("the law's kernels are generated from the installed package's path, a new temporary "
+                    "directory each time: both compile on every run, about 35 s of CPU; tests/test_outside_law.py "
+                    "runs the same law's simulate and batch (registered in-process)")
+
+
 def test_the_outside_law_commands_run_as_written(tmp_path):
     """README: `pip install examples/ismc_sampled_pd`, then its two commands. The package is
     installed into a target directory (not into the environment the suite runs in); the commands
-    run as written in a fresh interpreter that has it on its path, found by its entry point."""
+    are checked (or, with ISMC_DOCS_RUN_ALL=1, run) as written in a fresh interpreter that has it
+    on its path, where its entry point registers the law."""
     import shutil
     block = next(b for b in ALL if b.lang == "sh" and b.first == "pip install examples/ismc_sampled_pd")
     argvs = commands(block)
@@ -417,10 +441,22 @@ def test_the_outside_law_commands_run_as_written(tmp_path):
     work.mkdir()
     for argv in argvs[1:]:
         assert argv[0] == "ismc"
-        proc = subprocess.run([sys.executable, "-m", "ismc", *argv[1:]], capture_output=True, text=True,
-                              env=env, cwd=work, timeout=600)
-        assert proc.returncode == 0, (argv, proc.stderr[-2000:])
-        assert "nan" not in proc.stdout.split(), proc.stdout
+        if RUN_ALL:
+            proc = subprocess.run([sys.executable, "-m", "ismc", *argv[1:]], capture_output=True, text=True,
+                                  env=env, cwd=work, timeout=600)
+            assert proc.returncode == 0, (argv, proc.stderr[-2000:])
+            assert "nan" not in proc.stdout.split(), proc.stdout
+            continue
+        # by default validated (OUTSIDE_LAW_COST): the real parser, which lists sampled-pd only
+        # if the entry point is found, and the checks before any work
+        script = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+                  f"import test_docs_blocks as t; t._validate({argv!r}); print('valid')")
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=work,
+                              timeout=300)
+        assert proc.returncode == 0 and proc.stdout.strip() == "valid", (argv, proc.stderr[-2000:])
+    # without the package the same check refuses the law: the entry point is what registers it
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=work, timeout=300)
+    assert proc.returncode != 0 and "invalid choice: 'sampled-pd'" in proc.stderr, proc.stderr[-2000:]
 
 
 @pytest.mark.realtime
@@ -432,16 +468,19 @@ def test_the_emulator_rehearsal_runs_as_written(tmp_path):
     if link.exists() or link.is_symlink():
         pytest.fail(f"{link} exists: another emulator is running (the block's own path)")
     env = {**os.environ, "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ["PATH"]])}
-    # a session of its own, so that whatever the block leaves behind (an emulator, if the drive
-    # failed before `kill %1`) is ended with it
-    proc = subprocess.Popen(["bash", "-e", "-c", block.text], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=tmp_path, env=env, start_new_session=True)
-    try:
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, 15)
-        proc.wait()
-    assert proc.returncode == 0, stderr[-2000:]
+    # a session of its own, so that whatever the block leaves behind (the emulator, if the drive
+    # failed before `kill %1`) is ended with it; output to files, which an orphan cannot hold open
+    with open(tmp_path / "stdout", "w+") as out, open(tmp_path / "stderr", "w+") as err:
+        proc = subprocess.Popen(["bash", "-e", "-c", block.text], stdout=out, stderr=err, text=True,
+                                cwd=tmp_path, env=env, start_new_session=True)
+        try:
+            proc.wait(timeout=120)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, 15)
+            proc.wait()
+        out.seek(0), err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    assert proc.returncode == 0, stdout[-1000:] + stderr[-2000:]
     assert "400/400 samples" in stdout and "wrote out/rehearsal" in stdout, stdout
     assert (tmp_path / "out" / "rehearsal" / "config.json").exists()
