@@ -19,6 +19,8 @@ class OneLineParser(argparse.ArgumentParser):
     `suggest_on_error` needs Python 3.14)."""
 
     def parse_args(self, args=None, namespace=None):
+        """As argparse's, but an unrecognized argument is reported by the subcommand's parser
+        (which knows the options meant, for its "did you mean")."""
         ns, extras = self.parse_known_args(args, namespace)
         if extras:  # reported by the subcommand's parser, which knows the options meant
             parser = getattr(ns, "parser", None) or self
@@ -26,6 +28,7 @@ class OneLineParser(argparse.ArgumentParser):
         return ns
 
     def error(self, message):
+        """Print `prog: error: message` (with a "did you mean" when one is close) and exit 2."""
         self.exit(2, f"{self.prog}: error: {self._with_suggestion(message)}\n")
 
     def _with_suggestion(self, message: str) -> str:
@@ -532,6 +535,9 @@ def _stopped(argv, name: str) -> None:
 
 
 def main(argv=None) -> int:
+    """The `ismc` program: parse `argv` (default sys.argv[1:]), run the subcommand and return its
+    exit code (0 done, 2 bad input, 130 SIGINT, 143 SIGTERM, 141 a closed pipe; others per
+    subcommand, docs/cli.md)."""
     old = None
     try:
         if threading.current_thread() is threading.main_thread():

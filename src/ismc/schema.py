@@ -73,7 +73,7 @@ class Tagged:
 
     resolve: Callable[[str], type]
     name_of: Callable[[Any], str]
-    what: str
+    what: str   # what the field holds, as messages name it ("law", "reference")
 
 
 def _integral(v):

@@ -90,18 +90,18 @@ class UncertaintyBounds:
     velocity_differenced: the velocities are encoder differences over one sample (koala-lab).
     """
 
-    mass_min: float = 3.6
-    mass_max: float = 3.6
-    inertia_min: float = 0.054
-    inertia_max: float = 0.054
-    wheel_radius_min: float = 0.045
-    wheel_radius_max: float = 0.045
-    axle_min: float = 0.30
-    axle_max: float = 0.30
-    nominal_mass: float = 3.6
-    nominal_inertia: float = 0.054
-    nominal_wheel_radius: float = 0.045
-    nominal_axle: float = 0.30
+    mass_min: float = 3.6               # [kg] the true mass's range: lowest
+    mass_max: float = 3.6               # [kg] highest
+    inertia_min: float = 0.054          # [kg m^2] the true yaw inertia's range: lowest
+    inertia_max: float = 0.054          # [kg m^2] highest
+    wheel_radius_min: float = 0.045     # [m] the true wheel radius's range: lowest
+    wheel_radius_max: float = 0.045     # [m] highest
+    axle_min: float = 0.30              # [m] the true axle length's range: lowest
+    axle_max: float = 0.30              # [m] highest
+    nominal_mass: float = 3.6           # [kg] the controller's nominal model: mass
+    nominal_inertia: float = 0.054      # [kg m^2] yaw inertia
+    nominal_wheel_radius: float = 0.045  # [m] wheel radius
+    nominal_axle: float = 0.30          # [m] axle length
     coulomb_max: float = 0.0            # [N m] per wheel
     nominal_coulomb: float = 0.0        # [N m] per wheel
     coulomb_difference_max: float = 0.0  # [N m]
@@ -114,8 +114,8 @@ class UncertaintyBounds:
     c2: float = 1.0                     # [-]
     c1: float = 1.0                     # [1/s]
     kp: float = 9.17                    # the nominal PID's gains [1/s^2, 1/s^3, 1/s]
-    ki: float = 0.72
-    kd: float = 10.59
+    ki: float = 0.72                    # the nominal PID's integral gain [1/s^3]
+    kd: float = 10.59                   # the nominal PID's derivative gain [1/s]
     accel_max: float = 0.5              # a_cmd [m/s^2]
     jerk_max: float = 0.5               # j_cmd [m/s^3]
     heading_rate_max: float = 0.6       # w_max [rad/s]
@@ -345,22 +345,22 @@ class SlidingGains:
 
     d_max: float
     rate: float
-    gamma_min: float
-    gamma_max: float
+    gamma_min: float        # [-] the gain ratio's range over the bounds: lowest
+    gamma_max: float        # [-] highest
     lambda_max: float
     gain: float
     boundary_layer: float
     gain_min: float
     gain_max: float
     band: float
-    adapt_rate: float
+    adapt_rate: float       # the adaptive law's rate gamma_a [(m/s^2) per (m/s) s]
     k1: float
     k2: float
     alpha: float
     rho: float
-    estimate_bound: float
-    radius_ismc: float
-    radius_discrete: float
+    estimate_bound: float   # [m/s^2] the discrete law's bound on its disturbance estimate
+    radius_ismc: float      # [-] worst-case spectral radius of the ISMC's linear loop (information)
+    radius_discrete: float  # [-] worst-case spectral radius of the discrete law's linear loop
 
 
 def design(b: UncertaintyBounds, *, margin: float = 1.25, zeta: float = 0.1,

@@ -84,6 +84,9 @@ class CompareSpec:
 
     @classmethod
     def from_mapping(cls, ranges: Mapping[str, tuple[float, float]], **kwargs) -> "CompareSpec":
+        """The spec of `ranges` ({parameter name: (lo, hi)} in the parameter's SI unit, as
+        `ismc batch --vary`) and the other fields as keywords; a bad name or range raises
+        ParameterError."""
         if not isinstance(ranges, Mapping):
             raise ParameterError(f"ranges must be a dict {{name: (lo, hi)}}, got {type(ranges).__name__}")
         try:
@@ -120,6 +123,7 @@ class CompareSpec:
 
     @property
     def range_dict(self) -> dict[str, tuple[float, float]]:
+        """The varied ranges as {parameter name: (lo, hi)} (SI units)."""
         return {n: (float(lo), float(hi)) for n, lo, hi in self.ranges}
 
     @property
@@ -137,6 +141,7 @@ class CompareSpec:
                                 transient_s=self.window_start)
 
     def to_dict(self) -> dict:
+        """The spec as plain data (JSON-ready; compare.json's ``spec``)."""
         return {"laws": list(self.laws), "ranges": {n: [lo, hi] for n, lo, hi in self.ranges},
                 "runs": self.runs, "seed": self.seed, "scenario": self.scenario, "t_end": self.t_end,
                 "transient_s": self.window_start}

@@ -187,7 +187,7 @@ class Experiment:
     the campaign options or the reproduce options."""
 
     kind: str
-    out: str
+    out: str    # the result directory (the file's `out`, or `ismc run --out DIR`)
     data: dict
     config: object = None
     campaign: CampaignOptions | None = None

@@ -162,13 +162,13 @@ class ModelFacts:
     of the driven tyres [-], share of the weight on one driven wheel at rest [-]
     (contact normal forces after settling), and the MuJoCo time step [s]."""
 
-    mass: float
-    yaw_inertia: float
-    wheel_radius: float
-    axle_length: float
-    mu: float
-    driven_share: float
-    timestep: float
+    mass: float             # [kg] total mass
+    yaw_inertia: float      # [kg m^2] yaw inertia about P
+    wheel_radius: float     # [m] driven wheel's rolling radius under the robot's weight at rest
+    axle_length: float      # [m] distance between the driven wheels
+    mu: float               # [-] sliding friction of the driven tyres
+    driven_share: float     # [-] share of the weight on one driven wheel at rest
+    timestep: float         # [s] the MuJoCo time step
 
     @property
     def traction_limit(self) -> float:
@@ -345,6 +345,7 @@ class KoalaSim:
         self.tau = [0.0, 0.0]
 
     def time(self) -> float:
+        """The simulation's time [s]."""
         return float(self.data.time)
 
     def _yaw(self) -> float:

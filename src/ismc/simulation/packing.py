@@ -112,6 +112,8 @@ def kernel_seed(seed: int) -> int:
 
 
 def kernel_key(config) -> KernelKey:
+    """The compile-time choices of `config` (a `SimulationConfig`): the runs with equal keys
+    share one compiled kernel. A reference kind the kernel does not evaluate raises ParameterError."""
     from ismc.references.trajectories import KINDS
 
     if config.reference.kind not in KINDS or not isinstance(config.reference, KINDS[config.reference.kind]):
@@ -231,6 +233,9 @@ def controller_dtype(ctrl) -> np.dtype:
 
 
 def controller_record(ctrl, ts: float) -> np.ndarray:
+    """The controller record the kernel reads: a 0-d numpy structured array of float64 fields
+    (the law's gains, the nominal model, the limits, named as the kernel reads them, e.g.
+    ``cp.kp``) of controller `ctrl` at control period `ts` [s]."""
     vals = _controller_scalars(ctrl, ts)
     rec = np.zeros((), dtype=np.dtype([(k, "f8") for k in vals]))
     for k, v in vals.items():
