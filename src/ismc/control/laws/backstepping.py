@@ -94,6 +94,7 @@ class State(NamedTuple):
 
 @njit(**_JIT)
 def init(cp, t, m, r):
+    """The desired heading theta_d(0): the reference's tangent at t = 0."""
     return State(_kin.tangent_heading(r))
 
 

@@ -51,7 +51,7 @@ class SuperTwisting:
     the |s|^(1/2) term; k2 [m/s^3]: the rate of the integral term w, which must exceed the
     disturbance's rate bound. reset_on_unsaturate: s = 0 after a saturated sample."""
 
-    pid: _pid.PID = field(default_factory=_pid.PID)
+    pid: _pid.PID = field(default_factory=_pid.PID)   # the nominal PID loop z0 the sliding mode builds on
     c1: Finite = 1.0          # [1/s]
     c2: Positive = 1.0        # [-]
     k1: NonNegative = 1.5     # [m^(1/2) s^(-3/2)]
@@ -111,6 +111,8 @@ def init(cp, t, m, r):
 
 @njit(**_JIT)
 def update(cp, st, t, m, r):
+    """The sample's pseudo-acceleration u [m/s^2, rad/s^2] and reports (s, z, gain), as the
+    protocol of `ismc.control.laws.base` says; the state advances in `commit`."""
     z01, z02, z11, z12, s1, s2, _, _, _, _, _, _ = _terms(cp, st, m, r)
     zc1 = z01 + z11
     zc2 = z02 + z12
@@ -120,6 +122,8 @@ def update(cp, st, t, m, r):
 
 @njit(**_JIT)
 def commit(cp, st, t, m, r, saturated, ur, wr):
+    """The state after the sample (integrals held or fed the realized command when the command
+    stage saturated: anti-windup), per the protocol of `ismc.control.laws.base`."""
     z01, z02, z11, z12, s1, s2, mu1, mu2, de1, de2, e1, e2 = _terms(cp, st, m, r)
     sig1, sig2 = _pid.integrate_sigma(cp, st.sigma1, st.sigma2, e1, e2, saturated)
     mu1, mu2 = _ismc.advance_mu(cp, mu1, mu2, de1, de2, z01, z02, z11, z12, m, r, saturated, ur, wr)

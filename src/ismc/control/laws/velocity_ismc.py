@@ -68,7 +68,7 @@ class VelocityISMC:
 
     CODES: ClassVar[dict] = {"switching": {"sign": SIGN, "sat": SAT}}
 
-    pi: _vpi.VelocityPI = field(default_factory=_vpi.VelocityPI)
+    pi: _vpi.VelocityPI = field(default_factory=_vpi.VelocityPI)   # the nominal velocity PI loop
     gain: NonNegative = 0.05                              # M [m/s]
     switching: Literal["sign", "sat"] = "sat"
     boundary_layer: Positive = 0.05 * TS / SLIDING_STEP   # phi [m] = M Ts / g
@@ -106,6 +106,8 @@ def _terms(cp, st, m, r):
 
 @njit(**_JIT)
 def update(cp, st, t, m, r):
+    """The sample's (v, omega) set-point [m/s, rad/s] and reports (s, the output-velocity
+    command, gain) per the protocol of `ismc.control.laws.base` (OUTPUT "velocity")."""
     nu01, nu02, w1, w2, s1, s2, _, _ = _terms(cp, st, m, r)
     f1, f2 = _vpi.feedforward(cp, r)
     nu1 = f1 + nu01 + w1
@@ -116,6 +118,8 @@ def update(cp, st, t, m, r):
 
 @njit(**_JIT)
 def commit(cp, st, t, m, r, saturated, vr, wr):
+    """The state after the sample (integrals held or fed the realized command when the command
+    stage saturated: anti-windup), per the protocol of `ismc.control.laws.base`."""
     nu01, nu02, w1, w2, _, _, e1, e2 = _terms(cp, st, m, r)
     if saturated and cp.anti_windup != 0.0:  # feed mu the nominal correction that was realized
         f1, f2 = _vpi.feedforward(cp, r)

@@ -132,11 +132,14 @@ def nominal_nu(cp, sigma1, sigma2, m, r):
 
 @njit(**_JIT)
 def init(cp, t, m, r):
+    """Both integrals of the output error at 0."""
     return State(0.0, 0.0)
 
 
 @njit(**_JIT)
 def update(cp, st, t, m, r):
+    """The sample's (v, omega) set-point [m/s, rad/s] and reports (NaN s, the output-velocity
+    command nu, NaN gain) per the protocol of `ismc.control.laws.base` (OUTPUT "velocity")."""
     nu01, nu02, _, _ = nominal_nu(cp, st.sigma1, st.sigma2, m, r)
     f1, f2 = feedforward(cp, r)
     nu1 = f1 + nu01
@@ -147,6 +150,8 @@ def update(cp, st, t, m, r):
 
 @njit(**_JIT)
 def commit(cp, st, t, m, r, saturated, vr, wr):
+    """The state after the sample (integrals held or fed the realized command when the command
+    stage saturated: anti-windup), per the protocol of `ismc.control.laws.base`."""
     e1, e2 = output_error(cp, m, r)
     s1, s2 = integrate_sigma(cp, st.sigma1, st.sigma2, e1, e2, saturated)
     return State(s1, s2)
