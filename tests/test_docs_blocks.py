@@ -8,7 +8,7 @@ with ``ismc run``; the entry-point snippet is checked against the example packag
 ``text`` (outputs, synopses, diagrams: not run). A block without a language fails: a new block
 must say what it is.
 
-Commands and blocks too long for the suite (each test file may add at most about a minute of
+Commands and blocks too long for the suite (this file may add at most about a minute of
 CPU to `make test`) are listed below, each with its reason and its cost; they are run through
 the real parser and the checks the command makes before any work (the same functions, named
 in `_validate`), and with ``ISMC_DOCS_RUN_ALL=1`` they are run for real instead. Commands that
@@ -40,13 +40,14 @@ LANGS = {"python", "sh", "console", "toml", "text"}
 RUN_ALL = os.environ.get("ISMC_DOCS_RUN_ALL") == "1"
 
 # ---- commands not run for real in the suite: parsed and checked before work (`_validate`);
-# ISMC_DOCS_RUN_ALL=1 runs them. The costs: CPU seconds measured on the 2-core reference
-# machine with warm kernel caches, 1 numba thread.
+# ISMC_DOCS_RUN_ALL=1 runs them. The costs: CPU seconds on the 2-core reference machine with
+# warm kernel caches and 1 numba thread, measured for the 1000-run campaigns (4.6 s, 1.9-3.7 ms
+# a run by the machine's load) and estimated from them for the others.
 VALIDATE = {
     "ismc batch --runs 20000 --controller ismc --vary mass=3.0:4.5 --vary coulomb=0:0.1 --seed 7 --out out/mc":
-        "20000 runs of 80 s: about 40 s of CPU",
+        "20000 runs of 80 s: 40-75 s of CPU",
     "ismc batch --runs 20000 --controller ismc --vary mass=3.0:4.5 --seed 7 --out out/mc --engine dask --workers 4":
-        "20000 runs on a local Dask cluster of 4 processes: about 45 s of CPU on 2 cores",
+        "20000 runs on a local Dask cluster of 4 processes: 40-75 s of CPU, and the cluster's start",
     "ismc batch --runs 200000 --controller ismc --vary mass=3.0:4.5 --seed 7 --out out/mc --engine dask "
     "--scheduler tcp://SCHEDULER-HOST:8786":
         "needs a Dask scheduler at SCHEDULER-HOST (a placeholder for the user's machine) and 200000 runs",
@@ -56,7 +57,7 @@ VALIDATE = {
         "1000 runs of the adaptive ISMC, 5 s of CPU warm (30 s when its batch kernel compiles)",
     "ismc tune --controller ismc --gain law.gain=0.5:3 --gain law.pid.kp=6:12 --vary mass=3:4.5 "
     "--vary coulomb=0:0.06 --runs 100 --trials 40 --tv-max 5 --t-end 40 --out out/tune":
-        "40 trials of 100 runs: 4000 runs and the optimizer, about 15 s of CPU",
+        "40 trials of 100 runs of 40 s: 4000 half-length runs and the optimizer, 5-10 s of CPU and more",
     "ismc reproduce --scenario koala-speed --speed-lead lead.toml":
         "the three runs and every figure, about 10 s of CPU; `ismc reproduce` (make demo) runs for real",
     "ismc drive --port /tmp/koala --controller ismc --t-end 20 --out out/rehearsal":
@@ -67,9 +68,9 @@ VALIDATE_PY = {
     # (file, first line of the block): reason; `execute(plan)` becomes the plan (prepare: every
     # check, nothing written), the statements that read the outcome are left out
     ("README.md", "from ismc.experiments.campaign import CampaignSpec, prepare, execute"):
-        "20000 runs: about 40 s of CPU",
+        "20000 runs: 40-75 s of CPU",
     ("docs/campaigns.md", "from ismc.experiments.campaign import CampaignSpec, DaskEngine, prepare, execute"):
-        "20000 runs with time series: about 40 s of CPU",
+        "20000 runs with time series: 40-75 s of CPU",
 }
 # ---- commands that cannot run here, with the reason (matched by their first words)
 NOT_RUN = {
@@ -259,10 +260,6 @@ def test_every_command_is_run_validated_or_listed_with_a_reason():
 
 
 # ------------------------------------------------------------------------------ running them
-
-def _doc_commands(rel: str) -> list[tuple[Block, list[str]]]:
-    return [(b, argv) for b in ALL if b.rel == rel and b.lang in ("sh", "console") for argv in commands(b)]
-
 
 def _run_or_validate(block: Block, argv: list[str]) -> None:
     text = key(argv)
