@@ -4,9 +4,9 @@ site_description: Integral sliding mode control of a nonholonomic mobile robot (
 docs_dir: docs
 site_dir: site
 # docs/ is the project's own documentation folder: the site shows its pages in place (nothing is
-# copied); the sweep script that draws docs/figures/ismc_sweep.png is code, not a page
+# copied); the scripts that write its generated pages and figures (make_*.py) are code, not pages
 exclude_docs: |
-  make_sweep.py
+  make_*.py
 
 theme:
   name: material
@@ -31,6 +31,7 @@ nav:
       - Testing: testing.md
       - Controllers compared: controllers.md
       - Bad inputs and how they end: errors.md
+  - Command line: cli.md
   - API reference:
       - api/index.md
       - Simulation: api/simulation.md
@@ -40,6 +41,7 @@ nav:
       - Experiments: api/experiments.md
       - Storage (io): api/io.md
       - Report: api/report.md
+      - Plants (MuJoCo): api/plants.md
       - Hardware: api/hardware.md
 
 markdown_extensions:
