@@ -122,9 +122,12 @@ def test_the_cli_reference_has_every_subcommand_and_option():
     assert "(required)" in by_name["ismc drive"].split("`--port PORT`", 1)[1].split("\n", 1)[0]
 
 
-@pytest.mark.parametrize("needle", ["../shared", "/work/"])
+# the workspace's notes, and an absolute /work/ path (not a repository path ending in work/, as
+# the mutation tool's `.mutation/work/`)
+@pytest.mark.parametrize("needle", [r"\.\./shared", r"(?<![\w.])/work/"])
 def test_no_path_outside_the_repository_is_cited(needle):
     """The repository is what a clone has: no file cites the workspace around it."""
+    pattern = re.compile(needle)
     tracked = subprocess.run(["git", "ls-files"], capture_output=True, text=True, cwd=ROOT, check=True).stdout.split()
     this = Path(__file__).relative_to(ROOT).as_posix()
     hits = []
@@ -136,5 +139,5 @@ def test_no_path_outside_the_repository_is_cited(needle):
             text = path.read_text(encoding="utf-8")
         except (UnicodeDecodeError, OSError):
             continue
-        hits += [f"{rel}:{i}" for i, line in enumerate(text.splitlines(), 1) if needle in line]
+        hits += [f"{rel}:{i}" for i, line in enumerate(text.splitlines(), 1) if pattern.search(line)]
     assert not hits, hits

@@ -228,7 +228,7 @@ class Experiment:
     reproduce: ReproduceOptions | None = None
     compare: object = None    # a compare.CompareSpec
     tune: object = None       # a tune.TuneSpec
-    emulator: EmulatorOptions | None = None
+    emulator: EmulatorOptions | None = None   # kind emulate: ismc koala-emulator's options ([emulator])
     world: object = None      # an ismc.hardware.world.World (kind emulate)
 
 
