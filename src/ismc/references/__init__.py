@@ -1,5 +1,9 @@
 """Reference trajectories for the output point, with analytic first and second derivatives."""
-from ismc.references.trajectories import (Circle, FigureEight, Line, Reference, REFERENCES,
+from ismc.references.trajectories import (Circle, FigureEight, Line, Reference, REFERENCES, feasibility_line,
                                           make_reference)
+# registers the tabulated kind (waypoints, samples, functions, files) with the trajectories'
+# tables; imported here, not by trajectories, so editing it recompiles no kernel
+from ismc.references.tabulated import Tabulated  # noqa: E402
 
-__all__ = ["Circle", "FigureEight", "Line", "Reference", "REFERENCES", "make_reference"]
+__all__ = ["Circle", "FigureEight", "Line", "Reference", "REFERENCES", "Tabulated", "feasibility_line",
+           "make_reference"]

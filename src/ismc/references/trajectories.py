@@ -7,6 +7,9 @@ kernel evaluates it with `evaluate_reference`, the one formula used everywhere.
   t in [0, 2T]; the paper's values a1 = a2 = 2 m, (c1, c2) = (1, 0) m, T = 40 s.
 - Circle: y_d = c + r (cos(phi0 + 2 pi t / T), sin(phi0 + 2 pi t / T)).
 - Line: y_d = p0 + w t (constant velocity w).
+- Tabulated (`ismc.references.tabulated`): a C2 cubic spline through samples (from waypoints,
+  samples, a function of t or a CSV/Parquet file); its table follows the 7 header slots of the
+  packed vector (`ismc.references.spline`).
 """
 from __future__ import annotations
 
@@ -16,10 +19,11 @@ import numpy as np
 
 from ismc._jit import jitable
 from ismc.errors import ParameterError
-from ismc.models.robot import RobotParams
+from ismc.models.robot import RobotParams, torques_from_force_moment
+from ismc.references.spline import table_reference
 from ismc.schema import Finite, Positive, field_error, params
 
-EIGHT, CIRCLE, LINE = 0, 1, 2
+EIGHT, CIRCLE, LINE, TABLE = 0, 1, 2, 3
 N_REF_PARAMS = 6
 
 
@@ -44,6 +48,8 @@ def evaluate_reference(kind, p, t):
         return (p[0] + r * c, p[1] + r * s, -r * w * s, r * w * c, -r * w * w * c, -r * w * w * s)
     elif kind == LINE:
         return (p[0] + p[2] * t, p[1] + p[3] * t, p[2] + 0.0 * t, p[3] + 0.0 * t, 0.0 * t, 0.0 * t)
+    elif kind == TABLE:  # scalar t only (Reference.evaluate loops over an array of times)
+        return table_reference(p, t)
     else:  # an unknown kind is refused before any run (packing.kernel_key); NaN if it gets here
         nan = np.nan + 0.0 * t
         return (nan, nan, nan, nan, nan, nan)
@@ -94,8 +100,17 @@ class Reference:
         array([0.5, 0. ])
         """
         t = np.asarray(t, dtype=float)
-        r = evaluate_reference(self.kind, self.vector(), t)
-        r = [np.broadcast_to(np.asarray(c, dtype=float), t.shape) for c in r]
+        if self.kind == TABLE:  # the table's bisection is scalar: one call per time
+            from ismc.simulation.packing import reference_vector
+            p = reference_vector(self)
+            flat = t.ravel()
+            r = np.empty((6, flat.size))
+            for i in range(flat.size):
+                r[:, i] = evaluate_reference(TABLE, p, float(flat[i]))
+            r = [row.reshape(t.shape) for row in r]
+        else:
+            r = evaluate_reference(self.kind, self.vector(), t)
+            r = [np.broadcast_to(np.asarray(c, dtype=float), t.shape) for c in r]
         return (np.stack(r[0:2], -1), np.stack(r[2:4], -1), np.stack(r[4:6], -1))
 
     def desired_pose(self, t, L: float):
@@ -104,38 +119,107 @@ class Reference:
         theta_d = atan2(y_d2', y_d1'), P_d = y_d - L (cos theta_d, sin theta_d),
         v_d = |y_d'|, omega_d = (y1' y2'' - y2' y1'') / |y_d'|^2.
         Returns (q_d (..., 3), v_d (..., 2)). For the eight, q_d(0) = (1 - L cos, -L sin, 0.4636).
+        Where the reference is at rest (y_d' = 0: a waypoint path's start and end) the heading
+        is that of y_d'', the limit of the tangent when starting from rest (0 if both vanish).
         """
         yd, yd1, yd2 = self.evaluate(t)
-        th = np.arctan2(yd1[..., 1], yd1[..., 0])
+        rest = (yd1[..., 0] == 0.0) & (yd1[..., 1] == 0.0)
+        th = np.arctan2(np.where(rest, yd2[..., 1], yd1[..., 1]), np.where(rest, yd2[..., 0], yd1[..., 0]))
         speed2 = yd1[..., 0] ** 2 + yd1[..., 1] ** 2
         w = (yd1[..., 0] * yd2[..., 1] - yd1[..., 1] * yd2[..., 0]) / np.where(speed2 > 0, speed2, np.inf)
         q = np.stack([yd[..., 0] - L * np.cos(th), yd[..., 1] - L * np.sin(th), th], -1)
         return q, np.stack([np.sqrt(speed2), w], -1)
 
     def feasibility(self, robot: RobotParams = RobotParams(), *, L: float = 0.0, t_end: float | None = None,
-                    max_wheel_accel: float = 1.0, n: int = 4001) -> dict:
-        """Peak wheel speeds [m/s] and accelerations [m/s^2] along the tangent-heading motion,
-        against the robot's top speed and `max_wheel_accel`. Returns a JSON-able dict."""
+                    max_wheel_accel: float = 1.0, torque_limit: float = float("inf"), n: int = 4001) -> dict:
+        """What the reference asks of the robot, against its limits, before any run.
+
+        Along the tangent-heading motion (`desired_pose`) sampled at n times over [0, t_end]
+        (default: the reference's duration): the peak wheel rim speeds [m/s] against
+        robot.max_speed, the peak rim accelerations [m/s^2] against `max_wheel_accel`, and the
+        peak wheel torques [N m] the nominal model needs, tau = (G^T B)^-1 (m v', I omega')
+        (`torques_from_force_moment` with the robot's mass, inertia and wheel radii), against
+        `torque_limit` (the actuator layer's per-wheel limit; inf: none). Returns a JSON-able dict;
+        `feasibility_line` prints it in one line."""
         t_end = self.duration if t_end is None else t_end
         t = np.linspace(0.0, t_end, n)
         _, vel = self.desired_pose(t, L)
+        v = vel[:, 0]
+        w = vel[:, 1].copy()
+        # omega_d is 0/0 where the reference is at rest (a waypoint path's ends): take its limit
+        # from the moving neighbours, or its jump there would read as a huge yaw acceleration
+        moving = v > 1e-9 * max(float(np.max(v)), 1e-300)
+        if np.any(moving) and not np.all(moving):
+            w[~moving] = np.interp(t[~moving], t[moving], w[moving])
         half = 0.5 * robot.axle_length
-        wheel = np.stack([vel[:, 0] + half * vel[:, 1], vel[:, 0] - half * vel[:, 1]], -1)
+        wheel = np.stack([v + half * w, v - half * w], -1)
         acc = np.gradient(wheel, t, axis=0)
+        tau = np.stack(torques_from_force_moment(robot.mass * np.gradient(v, t), robot.inertia * np.gradient(w, t),
+                                                 robot.wheel_radius_right, robot.wheel_radius_left,
+                                                 robot.axle_length), -1)
         peak_speed = float(np.max(np.abs(wheel)))
         peak_acc = float(np.max(np.abs(acc)))
+        peak_tau = float(np.max(np.abs(tau)))
+        ok = (peak_speed <= robot.max_speed, peak_acc <= max_wheel_accel, peak_tau <= torque_limit)
         return {
             "reference": self.name,
-            "peak_speed_m_s": float(np.max(vel[:, 0])),
+            "duration_s": float(t_end),
+            "peak_speed_m_s": float(np.max(v)),
             "peak_wheel_speed_m_s": peak_speed,
             "peak_wheel_accel_m_s2": peak_acc,
+            "peak_wheel_torque_Nm": peak_tau,
             "min_wheel_speed_m_s": float(np.min(wheel)),
             "max_speed_m_s": robot.max_speed,
             "max_wheel_accel_m_s2": max_wheel_accel,
-            "speed_ok": peak_speed <= robot.max_speed,
-            "accel_ok": peak_acc <= max_wheel_accel,
-            "feasible": peak_speed <= robot.max_speed and peak_acc <= max_wheel_accel,
+            "torque_limit_Nm": float(torque_limit),
+            "speed_ok": ok[0],
+            "accel_ok": ok[1],
+            "torque_ok": ok[2],
+            "feasible": all(ok),
         }
+
+    # ---------------------------------------------------------------- references from data
+    @staticmethod
+    def from_waypoints(points, *, speed: float | None = None, times=None, **limits) -> "Reference":
+        """A C2 spline through waypoints, at rest at both ends, time-parameterized within the
+        robot's limits (`ismc.references.tabulated.from_waypoints`)."""
+        from ismc.references.tabulated import from_waypoints
+        return from_waypoints(points, speed=speed, times=times, **limits)
+
+    @staticmethod
+    def from_samples(t, xy, **ends) -> "Reference":
+        """The C2 spline interpolating samples xy (N, 2) [m] at times t (N,) [s]
+        (`ismc.references.tabulated.from_samples`)."""
+        from ismc.references.tabulated import from_samples
+        return from_samples(t, xy, **ends)
+
+    @staticmethod
+    def from_function(f, t_end: float, *, dt: float = 0.05) -> "Reference":
+        """Any callable f(t) -> (y_1, y_2) [m] (or a Reference), sampled every dt over [0, t_end]
+        and fitted (`ismc.references.tabulated.from_function`)."""
+        from ismc.references.tabulated import from_function
+        return from_function(f, t_end, dt=dt)
+
+    @staticmethod
+    def from_file(path, **waypoint_options) -> "Reference":
+        """A CSV or Parquet file: columns t, x, y (samples) or x, y (waypoints)
+        (`ismc.references.tabulated.from_file`)."""
+        from ismc.references.tabulated import from_file
+        return from_file(path, **waypoint_options)
+
+
+def feasibility_line(rep: dict) -> str:
+    """`Reference.feasibility`'s report in one line, each peak against its limit."""
+    def mark(ok):
+        return "<=" if ok else "> "
+    tl = rep.get("torque_limit_Nm", float("inf"))
+    torque = (f"wheel torque {rep['peak_wheel_torque_Nm']:.3f} {mark(rep['torque_ok'])} {tl:g} N m"
+              if "peak_wheel_torque_Nm" in rep else "")
+    return (f"feasibility of {rep['reference']} over {rep.get('duration_s', float('nan')):g} s: peak speed "
+            f"{rep['peak_speed_m_s']:.3f} m/s, wheel speed {rep['peak_wheel_speed_m_s']:.3f} "
+            f"{mark(rep['speed_ok'])} {rep['max_speed_m_s']:g} m/s, wheel accel {rep['peak_wheel_accel_m_s2']:.3f} "
+            f"{mark(rep['accel_ok'])} {rep['max_wheel_accel_m_s2']:g} m/s^2" + (f", {torque}" if torque else "")
+            + (": feasible" if rep["feasible"] else ": INFEASIBLE"))
 
 
 @params
@@ -221,10 +305,15 @@ class Line(Reference):
 
 REFERENCES = {"eight": FigureEight, "circle": Circle, "line": Line}
 KINDS = {cls.kind: cls for cls in REFERENCES.values()}
+#: References built from data, by name (registered by `ismc.references.tabulated`, which
+#: `ismc.references` imports; kept out of this module so that editing them recompiles no kernel).
+DATA_REFERENCES: dict[str, type] = {}
 
 
 def reference_class(name: str) -> type:
-    """The reference class registered under `name` (eight, circle, line)."""
+    """The reference class registered under `name` (eight, circle, line; table)."""
+    if isinstance(name, str) and name in DATA_REFERENCES:
+        return DATA_REFERENCES[name]
     if not isinstance(name, str) or name not in REFERENCES:
         raise ParameterError(f"reference must be one of {', '.join(REFERENCES)}; got {name!r}")
     return REFERENCES[name]

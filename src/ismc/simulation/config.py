@@ -10,11 +10,11 @@ import numpy as np
 from ismc.control.controller import Controller
 from ismc.errors import ParameterError
 from ismc.models.plant import Plant
-from ismc.references.trajectories import FigureEight, Reference, reference_class
+from ismc.references.trajectories import TABLE, FigureEight, Reference, reference_class
 from ismc.schema import Count, Pair, Positive, PositiveOrInf, Tagged, Triple, build, params, to_data
 from ismc.simulation.timing import plant_max_step, substep_plan, whole_multiple
 
-ReferenceField = Annotated[Reference, Tagged(reference_class, lambda r: r.name, "reference (eight, circle, line)")]
+ReferenceField = Annotated[Reference, Tagged(reference_class, lambda r: r.name, "reference (eight, circle, line, table)")]
 
 
 @params
@@ -46,6 +46,10 @@ class SimulationConfig:
 
     def __post_init__(self):
         self.n_samples  # t_end: a whole number of Ts, and not more samples than allowed
+        if getattr(self.reference, "kind", None) == TABLE and self.end_time > self.reference.duration * (1 + 1e-12):
+            detail = (f"= {self.end_time:g} s is beyond the reference's last sample at {self.reference.duration:g} s "
+                      f"(after it the table holds its end point at rest): give t_end <= {self.reference.duration:g}")
+            raise ParameterError(f"t_end {detail}", path=("t_end",), detail=detail)
         if not self.plant.link.command_latency < self.ts:
             raise ParameterError(f"command_latency must be in [0, Ts) = [0, {self.ts:g}) s, got "
                                  f"{self.plant.link.command_latency:g}; use delay_samples for whole samples",

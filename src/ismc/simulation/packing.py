@@ -72,23 +72,27 @@ def switches(plant) -> dict[str, float]:
     return {name: float(of(plant)) for name, of in SWITCHES.items()}
 
 
-#: Width of a packed reference vector: the reference's parameters, then its kind code.
+#: Width of a packed analytic reference vector: the reference's parameters, then its kind code.
+#: A tabulated reference appends its table after these slots (`ismc.references.spline`).
 N_REF = 7
 
 
 def reference_vector(reference) -> np.ndarray:
-    """(N_REF,) = the reference's (6,) `vector()` followed by its kind code (the kernel
-    evaluates the kind at run time: `evaluate_reference(int(rp[6]), rp, t)`)."""
+    """(N_REF + table,) = the reference's first 6 `vector()` entries, its kind code (the kernel
+    evaluates the kind at run time: `evaluate_reference(int(rp[6]), rp, t)`), then the rest of
+    `vector()` (a tabulated reference's table; nothing for the analytic ones, width N_REF)."""
     v = np.asarray(reference.vector(), dtype=float)
-    out = np.empty(N_REF)
-    out[:N_REF - 1] = v
+    out = np.empty(len(v) + 1)
+    out[:N_REF - 1] = v[:N_REF - 1]
     out[N_REF - 1] = float(reference.kind)
+    out[N_REF:] = v[N_REF - 1:]
     return out
 
 
 class Packed(NamedTuple):
-    """B runs of one kernel key: PP (B,) plant records, CP (B,) controller records, RP (B, N_REF)
-    reference vectors (`reference_vector`), X0 (B, 5) initial (x, y, theta, v, omega), seeds (B,) int64 kernel
+    """B runs of one kernel key: PP (B,) plant records, CP (B,) controller records, RP (B, W)
+    reference vectors (`reference_vector`; W = N_REF, or the widest tabulated reference's
+    width, narrower rows padded with zeros that no evaluation reads), X0 (B, 5) initial (x, y, theta, v, omega), seeds (B,) int64 kernel
     seeds, and per-run n_samples, substeps, ticks (int64), window_start [s], max_error [m],
     max_speed [m/s] (float64), each (B,)."""
 
@@ -114,11 +118,11 @@ def kernel_seed(seed: int) -> int:
 def kernel_key(config) -> KernelKey:
     from ismc.references.trajectories import KINDS
 
-    if config.reference.kind not in KINDS or not isinstance(config.reference, KINDS[config.reference.kind]):
-        raise ParameterError(f"reference {type(config.reference).__name__} has kind {config.reference.kind!r}, "
-                             f"which the kernel does not evaluate; use one of "
-                             f"{', '.join(c.__name__ for c in KINDS.values())} (or add the kind to "
-                             f"references/trajectories.py: evaluate_reference)")
+    kind = getattr(config.reference, "kind", None)
+    if kind not in KINDS or not isinstance(config.reference, KINDS[kind]):
+        raise ParameterError(f"reference {type(config.reference).__name__} has kind {kind!r}, which the kernel does "
+                             f"not evaluate; use one of {', '.join(c.__name__ for c in KINDS.values())}, or track "
+                             f"it as a table: Reference.from_function(ref, t_end) samples its evaluate")
     p = config.plant
     return KernelKey(
         law=registry.module_of(config.controller.law).__name__,
@@ -258,7 +262,7 @@ def pack(configs: Sequence) -> Packed:
     key = kernel_key(first)
     PP = np.zeros(b, dtype=plant_dtype())
     CP = np.zeros(b, dtype=controller_dtype(first.controller))
-    RP = np.empty((b, N_REF))
+    rows = []  # the reference vectors, RP built after the loop at the widest one's width
     X0 = np.empty((b, 5))
     seeds = np.empty(b, dtype=np.int64)
     ints = np.empty((3, b), dtype=np.int64)
@@ -292,13 +296,16 @@ def pack(configs: Sequence) -> Packed:
         if rk not in ref_cache:
             keep.append(c.reference)
             ref_cache[rk] = reference_vector(c.reference)
-        RP[i] = ref_cache[rk]
+        rows.append(ref_cache[rk])
         X0[i, 0:3] = c.initial_pose
         X0[i, 3:5] = c.initial_velocity
         seeds[i] = kernel_seed(c.seed)
         substeps, ticks = c.timing
         ints[:, i] = (c.n_samples, substeps, ticks)
         floats[:, i] = (c.transient_s, c.max_error, c.max_speed)
+    RP = np.zeros((b, max(len(r) for r in rows)))
+    for i, r in enumerate(rows):
+        RP[i, :len(r)] = r
     return Packed(key, PP, CP, RP, X0, seeds, ints[0], ints[1], ints[2], floats[0], floats[1], floats[2])
 
 
