@@ -100,7 +100,6 @@ def _parser() -> argparse.ArgumentParser:
     from ismc.control.registry import commands, law_names
     from ismc.experiments import batch_cli
     from ismc.experiments.scenarios import SCENARIOS
-    from ismc.references.trajectories import REFERENCES
 
     ap = OneLineParser(prog="ismc", description="Robust trajectory tracking of nonholonomic robots.")
     ap.add_argument("--version", action="version", version=_version(),
@@ -112,8 +111,8 @@ def _parser() -> argparse.ArgumentParser:
                                      "reference) and print its metrics.")
     sim.add_argument("--controller", choices=law_names(), default="ismc",
                      help="the control law, by its registry name (default: %(default)s)")
-    sim.add_argument("--reference", choices=tuple(REFERENCES), default="eight",
-                     help="trajectory of the output point (default: %(default)s, eq. 30)")
+    from ismc.references.options import add_reference_options
+    add_reference_options(sim, default="eight")
     sim.add_argument("--scenario", choices=tuple(SCENARIOS), default="koala-lab",
                      help="plant: the nominal Koala (ideal), or the Koala with a lab's imperfections "
                           "(default: %(default)s, as every command)")
@@ -321,21 +320,26 @@ def _parser() -> argparse.ArgumentParser:
 
 def _simulate(args, ap) -> int:
     from ismc.experiments.scenarios import paper_experiment
-    from ismc.references.trajectories import make_reference
+    from ismc.references.options import describe, reference_from_args
+    from ismc.references.trajectories import check_feasible
     from ismc.simulation.metrics import compute_metrics
     from ismc.simulation.simulate import simulate
 
-    reference = make_reference(args.reference)
     if args.mu is not None and args.plant == "analytic":
         ap.error("--mu sets a MuJoCo plant's floor: give --plant mujoco or mujoco-diffdrive "
                  "(the analytic plant's floor is the --scenario's)")
     try:
         if args.out is not None:
             check_output_dir("--out", args.out)
+        from ismc.experiments.scenarios import SCENARIOS
+        plant = SCENARIOS[args.scenario]()
+        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
         cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control,
                                reference=reference, ts=args.ts, t_end=args.t_end, seed=args.seed,
                                speed_lead=speed_lead(args.speed_lead))
         cfg = cfg.replace(transient_s=window(args.transient, cfg.end_time))
+        feasible = check_feasible(reference, cfg.plant.robot, L=cfg.controller.lookahead, t_end=cfg.end_time,
+                                  torque_limit=cfg.plant.actuator.torque_limit, what=f"--scenario {args.scenario}")
         if args.plant != "analytic":  # as `ismc reproduce --plant mujoco` runs it
             from ismc.plants import MUJOCO_PLANTS
             from ismc.plants.mujoco_koala import prepare, simulate_mujoco
@@ -358,7 +362,8 @@ def _simulate(args, ap) -> int:
     on = {"analytic": "", "mujoco": " on the MuJoCo plant",
           "mujoco-diffdrive": " on the MuJoCo plant (two-wheel diffdrive)"}[args.plant]
     on += f", floor mu {args.mu:g}" if args.mu is not None else ""
-    print(f"{args.controller} on {args.reference}, scenario {args.scenario}{on}, "
+    print(feasible)
+    print(f"{args.controller} on {describe(cfg.reference)}, scenario {args.scenario}{on}, "
           f"{cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
     print(format_metrics({args.controller: m}, window_s=cfg.transient_s))
     if args.out:

@@ -54,7 +54,7 @@ def add_floor_options(parser) -> None:
 def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the options of `ismc batch` to `parser`."""
     from ismc.experiments.scenarios import SCENARIOS
-    from ismc.references.trajectories import REFERENCES
+    from ismc.references.options import add_reference_options
     from ismc.control.registry import law_names
     from ismc.experiments.parameters import PARAMETERS
 
@@ -65,8 +65,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
                         help="the control law, by its registry name")
     parser.add_argument("--scenario", choices=tuple(SCENARIOS), default="koala-lab",
                         help="plant scenario (default: %(default)s)")
-    parser.add_argument("--reference", choices=tuple(REFERENCES), default=None,
-                        help="replace the paper's figure-eight by this reference (default values)")
+    add_reference_options(parser, default=None, default_text="the paper's eight")
     parser.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI",
                         help="draw NAME uniformly in [LO, HI] (NAME=V fixes it); repeatable. "
                              "Names: " + ", ".join(PARAMETERS) + ", or law.FIELD for any numeric "
@@ -128,12 +127,15 @@ def _ranges(items) -> dict[str, tuple[float, float]]:
 
 
 def _base_config(args):
-    from ismc.experiments.scenarios import paper_experiment
-    from ismc.references.trajectories import make_reference
+    from ismc.experiments.scenarios import SCENARIOS, paper_experiment
+    from ismc.references.options import reference_from_args
+    from ismc.references.trajectories import check_feasible
 
     changes = {}
-    if args.reference is not None:
-        changes["reference"] = make_reference(args.reference)
+    plant = SCENARIOS[args.scenario]()
+    reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
+    if reference is not None:
+        changes["reference"] = reference
     if args.t_end is not None:
         changes["t_end"] = args.t_end
     cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control, **changes)
@@ -142,6 +144,10 @@ def _base_config(args):
         transient = default_transient(cfg.end_time)
     else:
         transient = check_window(args.transient, cfg.end_time, flag="--transient", end_flag="--t-end")
+    # the base config's plant (the varied draws scatter about it): refused before --out is touched
+    line = check_feasible(cfg.reference, cfg.plant.robot, L=cfg.controller.lookahead, t_end=cfg.end_time,
+                          torque_limit=cfg.plant.actuator.torque_limit, what=f"--scenario {args.scenario}")
+    args.feasibility_line = line  # printed once the campaign is prepared (no line before an error's)
     return cfg.replace(transient_s=transient) if transient != cfg.transient_s else cfg
 
 
@@ -155,6 +161,7 @@ def _percentiles(values: np.ndarray) -> list[float]:
 
 def _spec(args):
     from ismc.experiments.campaign import CampaignSpec
+    from ismc.references.options import describe
 
     ranges = _ranges(args.vary)
     if args.runs < 1:
@@ -176,7 +183,7 @@ def _spec(args):
     base = _base_config(args)
     return CampaignSpec.from_config(
         base, ranges, runs=args.runs, seed=args.seed, record=args.record, chunk_size=args.chunk_size,
-        labels={"prog": PROG, "scenario": args.scenario, "reference": base.reference.name})
+        labels={"prog": PROG, "scenario": args.scenario, "reference": describe(base.reference)})
 
 
 def _summary(table, spec, wall) -> str:
@@ -187,7 +194,7 @@ def _summary(table, spec, wall) -> str:
     n = len(status)
     counts = {s: int(np.count_nonzero(status == s)) for s in STATUS_CODES if s != "ok"}
     head = (f"{PROG}: {n} runs of {spec.controller} on {spec.labels.get('scenario', '?')} "
-            f"({base.reference.name}, {base.end_time:g} s), seed {spec.seed}, varied: "
+            f"({spec.labels.get('reference', base.reference.name)}, {base.end_time:g} s), seed {spec.seed}, varied: "
             f"{', '.join(spec.ranges) or 'nothing'}; {wall:.1f} s")
     rows = [(label(name, base.transient_s), *(cell(name, v) for v in _percentiles(table.column(name).to_numpy())))
             for name in SUMMARY_METRICS]
@@ -222,6 +229,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"{PROG}: stopped by SIGINT before any run was computed", file=sys.stderr)
         return 130
     out = plan.out
+    print(f"{PROG}: {args.feasibility_line}", file=sys.stderr)
     print(f"{PROG}: {plan.line()}", file=sys.stderr)
     stop = C.StopRequest()
     try:

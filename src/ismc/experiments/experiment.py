@@ -9,6 +9,11 @@
 
     [config]                       # any field of SimulationConfig, as SimulationConfig.to_dict()
     t_end = 4.0                    #   names them; what is not given keeps the start's value
+    [config.reference]             # the reference: name = "eight" | "circle" | "line" with its
+    name = "circle"                #   fields (radius, period, ...), or data (docs/references.md):
+    radius = 0.5                   #   name = "file", path = "track.csv" (relative to the working
+    period = 20.0                  #   directory; columns t,x,y, or x,y with speed = M/S), or
+                                   #   name = "waypoints", points = [[0, 0], [1, 0]], speed = 0.2
     [config.controller.law]        # the law's gains; `name = "pid"` switches to another law
     gain = 1.5                     #   (from that law's defaults)
     [config.plant.friction]
@@ -270,9 +275,22 @@ def resolve(data: Mapping, *, out: str | None = None) -> Experiment:
                                      path=("start", "speed_lead")) from None
         else:
             base = paper_experiment(start.controller, start.scenario)
-        merged = _merge(to_data(base, json=False), _table(data, "config"))
+        over = _table(data, "config")
+        if isinstance(over.get("reference"), Mapping):  # name = "file" / "waypoints": the table's samples
+            from ismc.references.tabulated import expand_reference_data
+            over = {**over, "reference": expand_reference_data(over["reference"])}
+        merged = _merge(to_data(base, json=False), over)
+        if merged["reference"].get("name") == "table" and "t_end" not in over:
+            merged["t_end"] = None  # a table runs for its own length (the start's 80 s may pass its end)
         config = SimulationConfig.from_dict(merged, path=("config",))
-        config = _window(config, _table(data, "config"))
+        config = _window(config, over)
+        from ismc.references.trajectories import check_feasible
+        try:  # before any run, as on the command line
+            check_feasible(config.reference, config.plant.robot, L=config.controller.lookahead,
+                           t_end=config.end_time, torque_limit=config.plant.actuator.torque_limit,
+                           what=f"the start's scenario {start.scenario}")
+        except ParameterError as exc:
+            raise ParameterError(f"config.reference: {exc}", path=("config", "reference"), detail=str(exc)) from None
         resolved["start"] = to_data(start, json=False)
         resolved["config"] = to_data(config, json=False)
         exp["config"] = config
@@ -415,11 +433,18 @@ def _run_simulate(exp: Experiment, *, echo: Callable[[str], object], **_) -> int
     from ismc.simulation.metrics import compute_metrics
     from ismc.simulation.simulate import simulate
 
+    from ismc.references.options import describe
+    from ismc.references.trajectories import feasibility_line
+
     cfg = exp.config
+    feasible = feasibility_line(cfg.reference.feasibility(cfg.plant.robot, L=cfg.controller.lookahead,
+                                                          t_end=cfg.end_time,
+                                                          torque_limit=cfg.plant.actuator.torque_limit))
     result = simulate(cfg)
     metrics = compute_metrics(result)
     name = cfg.controller.name
-    echo(f"{name} on {cfg.reference.name}, {cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
+    echo(feasible)
+    echo(f"{name} on {describe(cfg.reference)}, {cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
     echo(metric_table({name: metrics}, window_s=cfg.transient_s))
     save_result(result, exp.out)
     path = _write_experiment(exp)
@@ -429,12 +454,13 @@ def _run_simulate(exp: Experiment, *, echo: Callable[[str], object], **_) -> int
 
 def _run_campaign(exp: Experiment, *, echo, overwrite: bool = False, progress: bool = True, **_) -> int:
     from ismc.experiments import campaign as C
+    from ismc.references.options import describe
 
     opt = exp.campaign
     spec = C.CampaignSpec.from_config(exp.config, {k: tuple(v) for k, v in opt.vary.items()}, runs=opt.runs,
                                       seed=opt.seed, record=opt.record, chunk_size=opt.chunk_size,
                                       labels={"prog": "ismc run", "scenario": exp.data["start"]["scenario"],
-                                              "reference": exp.config.reference.name})
+                                              "reference": describe(exp.config.reference)})
     plan = C.prepare(spec, exp.out, overwrite=overwrite)
     echo(f"ismc run: {plan.line()}")
     stop = C.StopRequest()

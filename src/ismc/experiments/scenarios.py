@@ -182,8 +182,11 @@ def speed_path(ctrl: Controller, plant: Plant, *, lead=None) -> Controller:
 def paper_experiment(name: str, scenario: str = "koala-lab", torque_limit: str = "traction",
                      traction_control: str = "auto", *, speed_lead=None, **changes) -> SimulationConfig:
     """Eq. (30) eight, q(0) = (0, 0, 0), Ts = 0.05 s, 80 s, on `scenario`, controller `name`
-    (torque_limit, traction_control, speed_lead: see `paper_controller`)."""
+    (torque_limit, traction_control, speed_lead: see `paper_controller`). A tabulated reference
+    (`ismc.references.tabulated`) without a t_end runs for its own length (its last sample)."""
     check_choice("scenario", scenario, tuple(SCENARIOS))
+    if getattr(changes.get("reference"), "name", None) == "table" and "t_end" not in changes:
+        changes["t_end"] = None
     ctrl = paper_controller(name, scenario, torque_limit, traction_control, speed_lead=speed_lead)
     cfg = SimulationConfig(plant=SCENARIOS[scenario](), controller=ctrl,
                            reference=FigureEight(), ts=TS, t_end=80.0, initial_pose=(0.0, 0.0, 0.0))

@@ -22,7 +22,6 @@ from ismc.control.registry import law_names  # noqa: E402
 def register(sub, positive_float) -> None:
     """Add the two subcommands to the `ismc` subparsers `sub`."""
     from ismc.hardware.protocol import BAUD_RATES
-    from ismc.references.trajectories import REFERENCES
 
     emu = sub.add_parser("koala-emulator", help="a pty that speaks the Koala protocol, in real time",
                          description="Emulate a K-Team Koala on a pseudo-terminal: it answers the "
@@ -50,10 +49,8 @@ def register(sub, positive_float) -> None:
     drv.add_argument("--port", required=True, help="serial device, pty path or socket://host:port")
     drv.add_argument("--controller", choices=law_names(), required=True,
                      help="the control law, by its registry name")
-    drv.add_argument("--reference", choices=tuple(REFERENCES), default="eight",
-                     help="trajectory of the output point (default: %(default)s)")
-    drv.add_argument("--period", type=positive_float, default=None, metavar="S",
-                     help="the reference's period T [s] (eight, circle; default 40)")
+    from ismc.references.options import add_reference_options
+    add_reference_options(drv, default="eight")
     drv.add_argument("--t-end", type=positive_float, default=None, metavar="S",
                      help="horizon [s], a whole number of 0.05-s samples (default: the reference's length)")
     drv.add_argument("--baud", type=int, choices=BAUD_RATES, default=9600,
@@ -132,14 +129,13 @@ def _speed_lead(text):
 
 def _drive(args) -> int:
     from ismc.hardware.drive import DriveConfig, Terminated, run_drive, save_drive
-    from ismc.references.trajectories import REFERENCES
     ap = args.parser
     try:
         lo, hi = TIMEOUT_RANGE
         if not lo <= args.timeout <= hi:
             raise ParameterError(f"--timeout must be in [{lo:g}, {hi:g}] s, got {args.timeout:g}")
-        if args.period is not None and not PERIOD_RANGE[0] <= args.period <= PERIOD_RANGE[1]:
-            raise ParameterError(f"--period must be in [{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}] s, got {args.period:g}")
+        if args.ref_period is not None and not PERIOD_RANGE[0] <= args.ref_period <= PERIOD_RANGE[1]:
+            raise ParameterError(f"--period must be in [{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}] s, got {args.ref_period:g}")
         if not 0 <= args.stop_proximity <= 1023:
             raise ParameterError(f"--stop-proximity must be an integer in [0, 1023] (0: off), got {args.stop_proximity}")
         import math
@@ -147,10 +143,10 @@ def _drive(args) -> int:
             raise ParameterError(f"--min-battery must be in [0, 30] V (0: off), got {args.min_battery:g}")
         if not 1 <= args.sensor_every <= 10**6:
             raise ParameterError(f"--sensor-every must be an integer in [1, 1000000], got {args.sensor_every}")
-        kw = {} if args.period is None or args.reference == "line" else {"period": args.period}
-        if args.period is not None and args.reference == "line":
-            raise ParameterError("--period applies to eight and circle, not line")
-        reference = REFERENCES[args.reference](**kw)
+        from ismc.experiments.scenarios import koala_speed
+        from ismc.references.options import reference_from_args
+        plant = koala_speed()  # the waypoints' time law keeps within the driven robot's limits
+        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
         t_end = reference.duration if args.t_end is None else args.t_end
         if args.miss_budget < 0:
             raise ParameterError(f"--miss-budget must be >= 0, got {args.miss_budget}")
@@ -167,15 +163,13 @@ def _drive(args) -> int:
             check_free_space("--out", args.out, (cfg.n_samples + 1) * N_REC * 33 + 1e6)
     except ParameterError as exc:
         ap.error(str(exc))
+    from ismc.references.trajectories import feasibility_line, feasibility_problems
     feas = cfg.feasibility()
     if not feas["feasible"]:
-        why = []
-        if not feas["speed_ok"]:
-            why.append(f"peak wheel speed {feas['peak_wheel_speed_m_s']:.3f} m/s > {feas['max_speed_m_s']:g} m/s")
-        if not feas["accel_ok"]:
-            why.append(f"peak wheel acceleration {feas['peak_wheel_accel_m_s2']:.3f} m/s^2 > "
-                       f"{feas['max_wheel_accel_m_s2']:g} m/s^2")
-        ap.error(f"reference {args.reference} is infeasible for the Koala: {'; '.join(why)}; refusing to start")
+        from ismc.references.options import describe
+        ap.error(f"reference {describe(reference)} is infeasible for the Koala: {feasibility_problems(feas)}; "
+                 f"refusing to start")
+    print(f"ismc drive: {feasibility_line(feas)}", flush=True)
 
     from ismc.hardware.driver import KoalaDriver
     from ismc.hardware.protocol import KoalaProtocolError
@@ -219,7 +213,8 @@ def _drive(args) -> int:
     en = en[np.isfinite(en)]
     t = run.timing
     ex = t["exchange_s"]
-    summary = (f"{args.controller} on {args.reference}: {run.samples_done}/{cfg.n_samples} samples, "
+    from ismc.references.options import describe
+    summary = (f"{args.controller} on {describe(cfg.reference)}: {run.samples_done}/{cfg.n_samples} samples, "
                f"measured error max {en.max() if en.size else float('nan'):.4f} m, "
                f"last {en[-1] if en.size else float('nan'):.4f} m; exchange median "
                f"{ex.get('median', float('nan')) * 1e3:.1f} ms, max {ex.get('max', float('nan')) * 1e3:.1f} ms "

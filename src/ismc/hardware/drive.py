@@ -148,9 +148,11 @@ class DriveConfig:
                                 transient_s=default_transient(self.t_end))
 
     def feasibility(self) -> dict:
-        """`Reference.feasibility` for the robot's speed limits over [0, t_end]."""
-        robot: RobotParams = self.plant_model().robot
-        return self.reference.feasibility(robot, L=self.controller_config().lookahead, t_end=self.t_end)
+        """`Reference.feasibility` for the robot's speed, acceleration and torque limits over
+        [0, t_end]."""
+        plant = self.plant_model()
+        return self.reference.feasibility(plant.robot, L=self.controller_config().lookahead, t_end=self.t_end,
+                                          torque_limit=plant.actuator.torque_limit)
 
 
 class Odometry:

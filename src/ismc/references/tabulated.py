@@ -245,18 +245,6 @@ def from_function(f, t_end: float, *, dt: float = 0.05) -> Tabulated:
     return from_samples(t, y, start_velocity=v0, end_velocity=v1, source=f"function {name}")
 
 
-def _limits_text(rep: dict, margin: float) -> str:
-    out = []
-    if not rep["speed_ok"]:
-        out.append(f"peak wheel speed {rep['peak_wheel_speed_m_s']:.3f} m/s > {rep['max_speed_m_s']:g} m/s")
-    if not rep["accel_ok"]:
-        out.append(f"peak wheel acceleration {rep['peak_wheel_accel_m_s2']:.3f} m/s^2 > "
-                   f"{rep['max_wheel_accel_m_s2']:g} m/s^2")
-    if not rep["torque_ok"]:
-        out.append(f"peak wheel torque {rep['peak_wheel_torque_Nm']:.3f} N m > {rep['torque_limit_Nm']:g} N m")
-    return "; ".join(out)
-
-
 def from_waypoints(points, *, speed: float | None = None, times=None, robot: RobotParams = RobotParams(),
                    torque_limit: float = KOALA_TORQUE_LIMIT, max_wheel_accel: float = MAX_WHEEL_ACCEL,
                    margin: float = MARGIN) -> Tabulated:
@@ -301,7 +289,7 @@ def from_waypoints(points, *, speed: float | None = None, times=None, robot: Rob
                         end_velocity=rest, source="waypoints")
         rep = ref.feasibility(**limits)
         if not rep["feasible"]:
-            raise ParameterError(f"waypoints at these times are infeasible: {_limits_text(rep, margin)}; give "
+            raise ParameterError(f"waypoints at these times are infeasible: {T.feasibility_problems(rep)}; give "
                                  f"later times, or a speed (the time law then picks them)")
         return ref
     speed = check_positive("speed", speed)
@@ -418,10 +406,10 @@ def from_file(path, *, speed: float | None = None, **waypoint_options) -> Tabula
     p = Path(path)
     data, where = _columns(p)
     n = len(data["x"])
-    if "t" in data:
-        if speed is not None or waypoint_options:
-            raise ParameterError(f"reference file {str(p)!r} has a t column (samples): a speed or waypoint option "
-                                 f"does not apply; drop the t column to give waypoints")
+    if "t" in data:  # the waypoint options (limits) do not apply to samples; a speed is refused
+        if speed is not None:
+            raise ParameterError(f"reference file {str(p)!r} has a t column (samples): a speed does not apply; "
+                                 f"drop the t column to give waypoints")
         if not 3 <= n <= MAX_ROWS:
             raise ParameterError(f"reference file {str(p)!r} has {n} rows; a sampled reference (t, x, y) needs "
                                  f"3 to {MAX_ROWS}")

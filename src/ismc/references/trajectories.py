@@ -208,6 +208,31 @@ class Reference:
         return from_file(path, **waypoint_options)
 
 
+def feasibility_problems(rep: dict) -> str:
+    """The limits `Reference.feasibility`'s report exceeds, "; "-separated ("" if none)."""
+    out = []
+    if not rep["speed_ok"]:
+        out.append(f"peak wheel speed {rep['peak_wheel_speed_m_s']:.3f} m/s > {rep['max_speed_m_s']:g} m/s")
+    if not rep["accel_ok"]:
+        out.append(f"peak wheel acceleration {rep['peak_wheel_accel_m_s2']:.3f} m/s^2 > "
+                   f"{rep['max_wheel_accel_m_s2']:g} m/s^2")
+    if not rep.get("torque_ok", True):
+        out.append(f"peak wheel torque {rep['peak_wheel_torque_Nm']:.3f} N m > {rep['torque_limit_Nm']:g} N m")
+    return "; ".join(out)
+
+
+def check_feasible(reference: Reference, robot: RobotParams, *, L: float, t_end: float, torque_limit: float,
+                   what: str = "the robot") -> str:
+    """The feasibility line of `reference` over [0, t_end] for `robot`, or a one-line
+    ParameterError naming each limit it exceeds (before any run)."""
+    rep = reference.feasibility(robot, L=L, t_end=t_end, torque_limit=torque_limit)
+    if not rep["feasible"]:
+        name = getattr(reference, "source", None) or reference.name
+        raise ParameterError(f"reference {name} is infeasible for {what}: {feasibility_problems(rep)}; "
+                             f"refusing to start (slow it down: a longer --period, a lower --speed)")
+    return feasibility_line(rep)
+
+
 def feasibility_line(rep: dict) -> str:
     """`Reference.feasibility`'s report in one line, each peak against its limit."""
     def mark(ok):
