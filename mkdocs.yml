@@ -25,6 +25,7 @@ nav:
       - The speed path's lead, identified: identify.md
       - The MuJoCo Koala: mujoco.md
       - Traction control: traction.md
+      - Your own references (waypoints, CSV): references.md
       - Campaigns: campaigns.md
       - Hardware: hardware.md
       - Benchmarks: benchmarks.md

@@ -230,6 +230,26 @@ for extra in (["--timeout", "1e308"], ["--timeout", "1e-320"], ["--period", "1e3
               ["--out", str(TMP / "dangling")], ["--out", "/sys/ismc-x"]):
     cli("drive " + " ".join(extra).replace(str(TMP), "TMP"), *DRV, *extra)
 cli("drive --speed-lead 9", *DRV, "--speed-lead", "9")
+# --- references from data (docs/references.md)
+from ismc.references import Reference  # noqa: E402
+for _name, _text in [("nocol.csv", "t,x\n0,0\n1,1\n2,2\n"), ("order.csv", "t,x,y\n0,0,0\n1,1,0\n1,2,0\n"),
+                     ("nan.csv", "t,x,y\n0,0,0\n1,nan,0\n2,2,0\n"), ("short.csv", "t,x,y\n0,0,0\n1,1,0\n"),
+                     ("way.csv", "x,y\n0,0\n1,0\n"), ("junk.parquet", "not parquet")]:
+    (TMP / _name).write_text(_text)
+    api("Reference.from_file", _name, lambda n=_name: Reference.from_file(TMP / n))
+    cli(f"simulate --reference {_name}", "simulate", "--reference", str(TMP / _name))
+api("Reference.from_file", "missing file", lambda: Reference.from_file(TMP / "missing.csv"))
+api("Reference.from_waypoints", "neither speed nor times", lambda: Reference.from_waypoints([(0, 0), (1, 0)]))
+api("Reference.from_waypoints", "times too fast", lambda: Reference.from_waypoints([(0, 0), (3, 0)], times=[0, 2]))
+api("Reference.from_waypoints", "repeated point", lambda: Reference.from_waypoints([(0, 0), (0, 0)], speed=0.1))
+api("Reference.from_samples", "t not increasing", lambda: Reference.from_samples([0, 2, 1], [(0, 0), (1, 0), (2, 0)]))
+api("Reference.from_function", "f returns NaN", lambda: Reference.from_function(lambda t: (math.nan, 0.0), 1.0))
+api("paper_experiment", "t_end past a table's end", lambda: paper_experiment(
+    "pid", "ideal", t_end=10.0, reference=Reference.from_samples([0, 1, 2], [(0, 0), (0.1, 0), (0.2, 0)])))
+for extra in (["--reference", "circle", "--radius", "2", "--period", "10"], ["--reference", "eight", "--radius", "1"],
+              ["--waypoints", "0,0 1,0"], ["--waypoints", "0,0 1,0", "--reference", "eight", "--speed", "0.1"]):
+    cli("simulate " + " ".join(extra), "simulate", *extra)
+cli("drive --period 20 (infeasible eight)", *DRV[:-2], "--period", "20")
 IDF = ["identify", "--plant", "koala-speed"]
 for extra in (["--peak", "0.6"], ["--accel", "0"], ["--accel", "5"], ["--settle", "-1"], ["--period", "nan"],
               ["--speed-interface", "lag_time=-1"], ["--speed-interface", "nope=1"], ["--out", "x.csv"]):

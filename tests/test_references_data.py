@@ -247,7 +247,7 @@ def test_infeasible_waypoint_times_are_refused_in_one_line():
     msg = str(info.value)
     assert "\n" not in msg and msg.startswith("waypoints at these times are infeasible: peak wheel speed ")
     assert "m/s > 0.4 m/s" in msg and "peak wheel torque" in msg
-    for kw, want in [({}, "either a speed"), ({"speed": 0.2, "times": [0, 1, 2, 3, 4]}, "not both"),
+    for kw, want in [({}, "give the waypoints a speed"), ({"speed": 0.2, "times": [0, 1, 2, 3, 4]}, "not both"),
                      ({"speed": 0.5}, r"speed must be in \(0, 0.4\] m/s"),
                      ({"times": [0, 1, 1, 3, 4]}, r"times\[2\] = 1 s is not after times\[1\] = 1 s")]:
         with pytest.raises(ParameterError, match=want):

@@ -274,8 +274,8 @@ def from_waypoints(points, *, speed: float | None = None, times=None, robot: Rob
         raise ParameterError(f"points[{i}] repeats points[{i - 1}] = ({p[i, 0]:g}, {p[i, 1]:g}): consecutive "
                              f"waypoints must differ")
     if (speed is None) == (times is None):
-        raise ParameterError("give the waypoints either a speed (m/s, the time law picks the times) or their "
-                             "times (s), not " + ("both" if speed is not None else "neither"))
+        raise ParameterError("give the waypoints a speed (m/s, the time law picks the times) or their times (s)"
+                             + (", not both" if speed is not None else ""))
     if not (isinstance(margin, (int, float)) and 0.0 < margin <= 1.0):
         raise ParameterError(f"margin must be in (0, 1], got {fmt_value(margin)}")
     limits = dict(robot=robot, max_wheel_accel=check_positive("max_wheel_accel", max_wheel_accel),
