@@ -76,12 +76,12 @@ class Tabulated(T.Reference):
 
     kind: ClassVar[int] = T.TABLE
     name: ClassVar[str] = "table"
-    t: Floats
-    x: Floats
-    y: Floats
-    start_velocity: Pair
-    end_velocity: Pair
-    source: str = "samples"
+    t: Floats                   # sample times [s], strictly increasing
+    x: Floats                   # y_d1 at the samples [m]
+    y: Floats                   # y_d2 at the samples [m]
+    start_velocity: Pair        # y_d'(t_0) [m/s]
+    end_velocity: Pair          # y_d'(t_n) [m/s]
+    source: str = "samples"     # where the samples came from (messages only)
 
     def __post_init__(self):
         n = len(self.t)
