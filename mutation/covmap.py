@@ -78,7 +78,10 @@ def _module_file(name: str) -> Path | None:
 
 @functools.lru_cache(maxsize=None)
 def _imports(path: Path) -> frozenset[Path]:
-    """The ismc files `path` imports (absolute or relative, `from pkg import mod` included)."""
+    """The ismc files `path` imports (absolute or relative, `from pkg import mod` included).
+
+    The same static walk as `ismc.simulation.kernel.specialize._imports`, written again on
+    purpose: this runs while a mutant is in the tree, so it must not import the package."""
     package = ".".join(path.relative_to(SRC).with_suffix("").parts)
     if path.name != "__init__.py":
         package = package.rpartition(".")[0]
