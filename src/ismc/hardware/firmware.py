@@ -64,6 +64,14 @@ ARGS = {"A": (3, UINT16), "B": (0, None), "C": (2, INT32), "D": (2, INT32), "E":
         "O": (0, None), "P": (2, INT32)}
 
 
+def battery_volts(volts) -> float:
+    """An emulated battery's voltage [V], checked: finite and in [0, 30]."""
+    v = check_finite("battery", volts)
+    if not 0.0 <= v <= 30.0:
+        raise ParameterError(f"battery must be in [0, 30] V, got {v:g}")
+    return v
+
+
 class KoalaFirmware:
     """The pre-2.5 firmware's state (gains, mode, targets, LEDs) over `plant` and `world`.
 
@@ -94,10 +102,7 @@ class KoalaFirmware:
 
     def set_battery(self, volts) -> None:
         """The battery voltage [V] that ``M,0`` reports, 0..30."""
-        v = check_finite("battery", volts)
-        if not 0.0 <= v <= 30.0:
-            raise ParameterError(f"battery must be in [0, 30] V, got {v:g}")
-        self.battery = v
+        self.battery = battery_volts(volts)
 
     # ---------------------------------------------------------------- commands
     def execute(self, line: bytes) -> bytes:

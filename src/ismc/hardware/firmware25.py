@@ -52,9 +52,10 @@ from __future__ import annotations
 
 import math
 
-from ismc.errors import ParameterError, check_finite
+from ismc.errors import ParameterError
 from ismc.hardware import protocol as P
 from ismc.hardware.emulated_plant import EmulatedPlant
+from ismc.hardware.firmware import battery_volts
 from ismc.hardware.protocol import KoalaProtocolError
 from ismc.hardware.world import US_ALL, World
 
@@ -114,10 +115,7 @@ class Koala25Firmware:
 
     def set_battery(self, volts) -> None:
         """The battery voltage [V] that ``V`` reports, 0..30."""
-        v = check_finite("battery", volts)
-        if not 0.0 <= v <= 30.0:
-            raise ParameterError(f"battery must be in [0, 30] V, got {v:g}")
-        self.battery = v
+        self.battery = battery_volts(volts)
 
     # ---------------------------------------------------------------- commands
     def execute(self, line: bytes) -> bytes:
