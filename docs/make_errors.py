@@ -269,6 +269,8 @@ cli("koala-emulator --obstacle 1,1,-0.2", "koala-emulator", "--link", str(TMP / 
 cli("koala-emulator --battery 99", "koala-emulator", "--link", str(TMP / "k"), "--battery", "99")
 # --- issue 20: the Koala 2.5 dialect, the world from a file
 cli("drive --stop-distance 10", *DRV, "--stop-distance", "10")
+cli("drive --robot koala25 --stop-proximity 500", *DRV, "--robot", "koala25", "--stop-proximity", "500")
+cli("drive --robot koala --stop-distance 40", *DRV, "--robot", "koala", "--stop-distance", "40")
 cli("drive --robot koala3", *DRV, "--robot", "koala3")
 cli("koala-emulator --robot koala3", "koala-emulator", "--link", str(TMP / "k"), "--robot", "koala3")
 cli("identify --port --robot koala3", "identify", "--port", "/nonexistent/koala", "--robot", "koala3")

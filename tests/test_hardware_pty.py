@@ -523,6 +523,10 @@ def test_drive_refuses_absurd_flags_and_outputs_before_the_port(capsys, tmp_path
                         (["--timeout", "1e-320"], "--timeout must be in [0.001, 10] s"),
                         (["--period", "1e308"], "--period must be in [1, 3600] s, got 1e+308"),
                         (["--stop-proximity", "5000"], "--stop-proximity must be an integer in [0, 1023]"),
+                        (["--robot", "koala25", "--stop-proximity", "500"],
+                         "--stop-proximity does not apply to --robot koala25 (it has no such sensors): use --stop-distance"),
+                        (["--robot", "koala", "--stop-distance", "40"],
+                         "--stop-distance does not apply to --robot koala (it has no such sensors): use --stop-proximity"),
                         (["--min-battery", "nan"], "--min-battery must be in [0, 30] V"),
                         (["--sensor-every", "0"], "--sensor-every must be an integer"),
                         (["--out", str(tmp_path / "afile" / "x")], "which is a file, not a directory"),
@@ -591,6 +595,14 @@ def test_ismc_drive_runs_the_eight_on_both_emulated_robots_and_stops_them(tmp_pa
         out, err = drv.communicate(timeout=120)
         assert drv.returncode == 1 and err.count("\n") == 1 and "speaks another protocol" in err, err
         assert f"answered B as a {title}" in err
+        # the other generation's stop sensor, the robot found at connect: refused before it moves
+        flag, value = ("--stop-proximity", "500") if robot == "koala25" else ("--stop-distance", "40")
+        drv = _ismc("drive", "--port", str(link), "--controller", "pid", "--t-end", "1", flag, value,
+                    "--baud", str(BAUD[robot]))
+        out, err = drv.communicate(timeout=120)
+        assert drv.returncode == 1 and err.count("\n") == 1, err
+        assert f"{flag} does not apply to the robot on {link}, a {title} (it has no such sensors); " \
+               "the robot was not moved" in err, err
         emu.send_signal(signal.SIGTERM)
         out, err = emu.communicate(timeout=20)
         assert emu.returncode == 0, err

@@ -75,10 +75,12 @@ def register(sub, positive_float) -> None:
                      help=f"serial reply timeout [s], in [{TIMEOUT_RANGE[0]:g}, {TIMEOUT_RANGE[1]:g}] (default 0.25)")
     drv.add_argument("--keep-gains", action="store_true",
                      help="do not send the model's speed PID gains with A at start")
-    drv.add_argument("--stop-proximity", type=int, default=600, metavar="N",
+    # default None: given for the other generation than --robot's, each is refused (a 2.5 has no
+    # infra-red sensors, a pre-2.5 Koala no ultrasonic ones), never ignored
+    drv.add_argument("--stop-proximity", type=int, default=None, metavar="N",
                      help="pre-2.5 Koala: stop when an infra-red proximity sensor reads N or more "
                           "(1..1023, default 600; 0: do not read N)")
-    drv.add_argument("--stop-distance", type=int, default=30, metavar="CM",
+    drv.add_argument("--stop-distance", type=int, default=None, metavar="CM",
                      help="Koala 2.5: stop when an ultrasonic sensor reads less than CM [cm] (25..250, "
                           "default 30; 0: do not read G)")
     drv.add_argument("--min-battery", type=float, default=10.0, metavar="V",
@@ -155,6 +157,14 @@ def _drive(args) -> int:
             raise ParameterError(f"--timeout must be in [{lo:g}, {hi:g}] s, got {args.timeout:g}")
         if args.ref_period is not None and not PERIOD_RANGE[0] <= args.ref_period <= PERIOD_RANGE[1]:
             raise ParameterError(f"--period must be in [{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}] s, got {args.ref_period:g}")
+        for flag, value, robot, other in (("--stop-proximity", args.stop_proximity, "koala25", "--stop-distance"),
+                                          ("--stop-distance", args.stop_distance, "koala", "--stop-proximity")):
+            if value is not None and args.robot == robot:
+                raise ParameterError(f"{flag} does not apply to --robot {robot} (it has no such sensors): "
+                                     f"use {other}")
+        given = {"koala": args.stop_proximity is not None, "koala25": args.stop_distance is not None}
+        args.stop_proximity = 600 if args.stop_proximity is None else args.stop_proximity
+        args.stop_distance = 30 if args.stop_distance is None else args.stop_distance
         if not 0 <= args.stop_proximity <= 1023:
             raise ParameterError(f"--stop-proximity must be an integer in [0, 1023] (0: off), got {args.stop_proximity}")
         if args.stop_distance != 0 and not 25 <= args.stop_distance <= 250:
@@ -212,6 +222,11 @@ def _drive(args) -> int:
     import dataclasses
     try:
         cfg = dataclasses.replace(cfg, robot=driver.dialect.name)  # the dialect it answered B in
+        for robot, flag in (("koala25", "--stop-proximity"), ("koala", "--stop-distance")):
+            if cfg.robot == robot and given["koala" if robot == "koala25" else "koala25"]:
+                raise ParameterError(f"{flag} does not apply to the robot on {args.port}, a "
+                                     f"{'Koala 2.5' if robot == 'koala25' else 'pre-2.5 Koala'} (it has no "
+                                     f"such sensors); the robot was not moved")
     except (ParameterError, KeyboardInterrupt, Terminated) as exc:  # the robot has not moved
         driver.close()
         if isinstance(exc, ParameterError):
