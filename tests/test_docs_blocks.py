@@ -60,7 +60,7 @@ VALIDATE = {
         "40 trials of 100 runs of 40 s: 4000 half-length runs and the optimizer, 5-10 s of CPU and more",
     "ismc reproduce --scenario koala-speed --speed-lead lead.toml":
         "the three runs and every figure, about 10 s of CPU; `ismc reproduce` (make demo) runs for real",
-    "ismc drive --port /tmp/koala --robot koala --controller ismc --t-end 20 --out out/rehearsal":
+    "ismc drive --port /tmp/koala --robot koala --baud 38400 --controller ismc --t-end 20 --out out/rehearsal":
         "the emulator rehearsal: its block runs for real in test_the_emulator_rehearsal_runs_as_written "
         "(real time, marked realtime)",
     "ismc drive --port /tmp/koala25 --controller pid --t-end 20 --out out/rehearsal25":

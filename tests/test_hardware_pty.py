@@ -227,6 +227,18 @@ def test_a_short_run_at_9600_baud_fits_the_period(emulator):
     assert emulator.wait_stopped()
 
 
+@pytest.mark.parametrize("emulator", [{"baud": 9600}], indirect=True)
+def test_sensor_reads_that_cannot_fit_the_period_are_refused_before_the_robot_moves(emulator):
+    """At 9600 baud the proximity and battery reads beside H and D need at least 73 ms of line
+    time (every reply field one digit: 11 bits a character) in a 50-ms period: refused at the
+    start through the API, no motion command sent; without them the run is the one above."""
+    with pytest.raises(ParameterError, match=r"^at 9600 baud a sample that reads N \(--stop-proximity\) and "
+                       r"M \(--min-battery\) needs at least 73 ms of line time \(21 ms of them H and D\)"):
+        _run(emulator, t_end=1.0, stop_proximity=600, min_battery=10.0)
+    assert emulator.state()["last_motion"] is None
+    assert not [c for _, c, _ in emulator.log if c[:1] in b"CDP"]  # no motion command reached the robot
+
+
 # --------------------------------------------------------------------------- the command line
 
 def _cli(capsys, *args):
@@ -525,6 +537,12 @@ def test_drive_refuses_absurd_flags_and_outputs_before_the_port(capsys, tmp_path
                         (["--stop-proximity", "5000"], "--stop-proximity must be an integer in [0, 1023]"),
                         (["--robot", "koala25", "--stop-proximity", "500"],
                          "--stop-proximity does not apply to --robot koala25 (it has no such sensors): use --stop-distance"),
+                        (["--robot", "koala"], "at 9600 baud a sample that reads N (--stop-proximity) and M "
+                         "(--min-battery) needs at least 73 ms of line time (21 ms of them H and D), more than "
+                         "the period 50 ms: give --baud 38400 (the robot set to it), or turn the reads off "
+                         "(--stop-proximity 0 and --min-battery 0)"),
+                        (["--robot", "koala25", "--baud", "9600"], "at 9600 baud a sample that reads G "
+                         "(--stop-distance) and V (--min-battery) needs at least 52 ms"),
                         (["--robot", "koala", "--stop-distance", "40"],
                          "--stop-distance does not apply to --robot koala (it has no such sensors): use --stop-proximity"),
                         (["--min-battery", "nan"], "--min-battery must be in [0, 30] V"),

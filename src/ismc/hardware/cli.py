@@ -193,6 +193,12 @@ def _drive(args) -> int:
             check_output_dir("--out", args.out)
             # the CSV (~25 characters a value) and the npz (8 bytes a value), plus 1 MB of margin
             check_free_space("--out", args.out, (cfg.n_samples + 1) * N_REC * 33 + 1e6)
+        if args.baud is not None or args.robot is not None:  # else the robot's answer sets the rate
+            from ismc.hardware.drive import line_budget_problem
+            from ismc.hardware.protocol import dialect
+            problem = line_budget_problem(cfg, args.baud or dialect(cfg.robot).default_baud)
+            if problem is not None:
+                raise ParameterError(problem)
     except ParameterError as exc:
         ap.error(str(exc))
     from ismc.references.trajectories import feasibility_line, feasibility_problems
@@ -222,6 +228,10 @@ def _drive(args) -> int:
     import dataclasses
     try:
         cfg = dataclasses.replace(cfg, robot=driver.dialect.name)  # the dialect it answered B in
+        from ismc.hardware.drive import line_budget_problem
+        problem = line_budget_problem(cfg, driver.baud)
+        if problem is not None:
+            raise ParameterError(f"{problem}; the robot was not moved")
         for robot, flag in (("koala25", "--stop-proximity"), ("koala", "--stop-distance")):
             if cfg.robot == robot and given["koala" if robot == "koala25" else "koala25"]:
                 raise ParameterError(f"{flag} does not apply to the robot on {args.port}, a "

@@ -266,6 +266,10 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
     if d.name != config.robot:
         raise ParameterError(f"the driver speaks the {d.title} dialect ({d.name}) but the run is "
                              f"configured for robot {config.robot!r}: give DriveConfig(robot={d.name!r})")
+    baud = getattr(driver, "baud", None)
+    problem = None if baud is None else line_budget_problem(config, baud)
+    if problem is not None:
+        raise ParameterError(problem)
     n = config.n_samples
     ts = config.ts
     ctrl = config.controller_config()
@@ -359,6 +363,39 @@ def run_drive(driver, config: DriveConfig, *, clock=time.monotonic, sleep=time.s
     timing = _timing_report(tim, misses, done, ts, driver, config, t0 is not None)
     return DriveRun(config=config, record=rec, samples_done=done, status=status, message=message,
                     stop=stop, timing=timing, exit_code=code)
+
+
+def line_budget_problem(config: DriveConfig, baud: int) -> str | None:
+    """Why a sample cannot hold its exchanges at `baud`, or None if it can: the shortest line
+    time of H (2.5: P) and D plus, on a sample that reads the sensors, the obstacle sensors' and
+    the battery's reads, each reply as short as it can be (every field one digit), against Ts.
+    A run that fails it would miss a deadline at every sensor sample, whatever the host."""
+    d = config.dialect
+    reads = []
+    if config.robot == "koala" and config.stop_proximity is not None:
+        reads.append(("N (--stop-proximity)", (d.letters["sensors"],)))
+    if config.robot == "koala25" and config.stop_distance is not None:
+        reads.append(("G (--stop-distance)", (d.letters["sensors"],)))
+    if config.min_battery is not None:
+        battery = (d.letters["battery"], 0) if config.robot == "koala" else (d.letters["battery"],)
+        reads.append((f"{battery[0]} (--min-battery)", battery))
+
+    def line(rate: int, commands) -> float:
+        return sum(P.exchange_time(d.command(*c), d.reply(c[0], *([0] * d.reply_fields.get(c[0], 0))), rate,
+                                   d.bits_per_char) for c in commands)
+
+    every = ((d.letters["read_counters"],), (d.letters["set_speeds"], 0, 0))
+    sample = every + tuple(c for _, c in reads)
+    if not reads or line(baud, sample) <= config.ts:
+        return None
+    # a rate to suggest: one whose shortest line time leaves half the period to longer replies
+    # and to the host
+    fits = [b for b in P.BAUD_RATES if b > baud and line(b, sample) <= 0.5 * config.ts]
+    flags = " and ".join(n.split("(")[1].rstrip(")") + " 0" for n, _ in reads)
+    return (f"at {baud} baud a sample that reads {' and '.join(n for n, _ in reads)} needs at least "
+            f"{1e3 * line(baud, sample):.0f} ms of line time ({1e3 * line(baud, every):.0f} ms of them "
+            f"{d.letters['read_counters']} and D), more than the period {1e3 * config.ts:.0f} ms: "
+            + (f"give --baud {fits[0]} (the robot set to it), or " if fits else "") + f"turn the reads off ({flags})")
 
 
 def _check_sensors(driver, config: DriveConfig, t: float) -> None:
