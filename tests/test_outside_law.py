@@ -66,6 +66,19 @@ def check_register_law_makes_it_a_law_everywhere(tmp_path: Path) -> None:
     assert manifest["parameters"]["law.kd"] == {"unit": "1/s", "doc": "field kd of the sampled-pd law"}
     assert (out / "_report" / "report.html").is_file()
 
+    # ismc tune on its gain: each trial's kd within the searched range, the best one reported
+    from ismc.experiments.tune import TRIALS_FILE
+    import pyarrow.parquet as pq
+    tuned = io.StringIO()
+    with contextlib.redirect_stdout(tuned), contextlib.redirect_stderr(io.StringIO()):
+        assert cli.main(["tune", "--controller", "sampled-pd", "--scenario", "ideal", "--gain", "law.kd=3:5",
+                         "--runs", "2", "--trials", "3", "--seed", "1", "--t-end", "10",
+                         "--out", str(tmp_path / "tune")]) == 0
+    assert tuned.getvalue().startswith("best of 3 trials (3 run now): law.kd = "), tuned.getvalue()
+    trials = pq.read_table(tmp_path / "tune" / TRIALS_FILE)
+    kd = trials.column("law.kd").to_numpy()
+    assert trials.num_rows == 3 and np.all((3 <= kd) & (kd <= 5))
+
 
 def check_step_controller_runs_the_outside_law_as_its_equations_say() -> None:
     """z_k = y_d'' - kp e_k - kd (e_k - e_{k-1}) / Ts, with e_{-1} = e_0; y_d'' from the PID
@@ -95,7 +108,7 @@ def check_step_controller_runs_the_outside_law_as_its_equations_say() -> None:
 
 
 def test_an_outside_law_runs_everywhere_a_built_in_one_does(tmp_path):
-    """register_law, then simulate, batch, a gain campaign, its report and StepController.
+    """register_law, then simulate, batch, a gain campaign, its report, ismc tune and StepController.
 
     In a child process with its own numba and kernel caches: a process that compiles kernels
     of an outside law and of a built-in one can leave, in the built-in one's numba cache, types
