@@ -29,7 +29,8 @@ def test_simulate_on_mujoco_prints_metrics_and_stores_the_run(tmp_path, capsys):
     assert main(["simulate", "--plant", "mujoco", "--scenario", "koala-lab", "--t-end", "2",
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert text.startswith("ismc on eight, scenario koala-lab on the MuJoCo plant, 2 s, Ts = 0.05 s: ok")
+    assert text.startswith("feasibility of eight over 2 s: ")  # the reference's line, then the run's
+    assert text.splitlines()[1] == "ismc on eight, scenario koala-lab on the MuJoCo plant, 2 s, Ts = 0.05 s: ok"
     assert "max |e| t>=1s [cm]" in text and f"wrote {out}" in text
     r = load_result(out)
     assert r.status == "ok" and r.samples_done == 40

@@ -134,7 +134,7 @@ def test_the_installed_package_registers_through_its_entry_point(tmp_path):
                            "--scenario", "ideal", "--t-end", "4"], capture_output=True, text=True,
                           env=env, cwd=tmp_path, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.startswith("sampled-pd on eight, scenario ideal, 4 s, Ts = 0.05 s: ok")
+    assert proc.stdout.splitlines()[1] == "sampled-pd on eight, scenario ideal, 4 s, Ts = 0.05 s: ok"
 
 
 # --------------------------------------------------------------------------- refusals

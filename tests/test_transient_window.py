@@ -52,7 +52,8 @@ def test_compute_metrics_uses_the_configs_window_and_checks_one_given(short_run)
 def test_simulate_reports_a_window_on_a_short_run(short_run, capsys):
     assert cli.main(["simulate", "--controller", "pid", "--t-end", "4"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("pid on eight, scenario koala-lab, 4 s, Ts = 0.05 s: ok")  # koala-lab: the default
+    assert out.startswith("feasibility of eight over 4 s: ")  # the reference's line, then the run's
+    assert out.splitlines()[1] == "pid on eight, scenario koala-lab, 4 s, Ts = 0.05 s: ok"  # koala-lab: the default
     row = next(line for line in out.splitlines() if line.startswith("max |e| t>=2s [cm]"))
     want = 100 * short_run.kernel_metrics["max_error_after_transient_m"]   # the same run, window 2 s
     assert row.split()[-1] == f"{want:.2f}" and "n/a" not in out.split("saturated")[0]
