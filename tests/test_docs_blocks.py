@@ -98,6 +98,10 @@ NOT_RUN_PY = {
 SETUP = {
     # docs/campaigns.md's readers (ismc verify, ismc report, ismc.io.dataset.read) read out/mc, the
     # 20000-run campaign of its Python example (validated above): here its spec with 200 runs
+    # README.md's and docs/references.md's commands and files name examples/ paths relative to
+    # the repository
+    "README.md": f"import shutil; shutil.copytree({str(ROOT / 'examples')!r}, 'examples')\n",
+    "docs/references.md": f"import shutil; shutil.copytree({str(ROOT / 'examples')!r}, 'examples')\n",
     "docs/campaigns.md": 'from ismc.experiments.campaign import CampaignSpec, prepare, execute\n'
                          'from ismc.experiments.scenarios import paper_experiment\n'
                          'execute(prepare(CampaignSpec.from_config(paper_experiment("ismc", t_end=80.0), '
@@ -192,11 +196,14 @@ def _validate(argv) -> None:
     if args.command == "simulate":   # cli._simulate, up to simulate()
         from ismc.cli import speed_lead, window
         from ismc.experiments.scenarios import paper_experiment
-        from ismc.references.trajectories import make_reference
+        from ismc.experiments.scenarios import SCENARIOS
+        from ismc.references.options import reference_from_args
         if args.out is not None:
             check_output_dir("--out", args.out)
+        plant = SCENARIOS[args.scenario]()
+        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
         cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control,
-                               reference=make_reference(args.reference), ts=args.ts, t_end=args.t_end,
+                               reference=reference, ts=args.ts, t_end=args.t_end,
                                seed=args.seed, speed_lead=speed_lead(args.speed_lead))
         cfg.replace(transient_s=window(args.transient, cfg.end_time))
     elif args.command == "batch":   # batch_cli.main, up to the plan
@@ -225,8 +232,10 @@ def _validate(argv) -> None:
     elif args.command == "drive":   # hardware.cli._drive, up to opening the port
         from ismc.hardware.cli import _speed_lead
         from ismc.hardware.drive import DriveConfig
-        from ismc.references.trajectories import REFERENCES
-        reference = REFERENCES[args.reference]()
+        from ismc.experiments.scenarios import koala_speed
+        from ismc.references.options import reference_from_args
+        plant = koala_speed()
+        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
         DriveConfig(controller=args.controller, reference=reference,
                     t_end=reference.duration if args.t_end is None else args.t_end,
                     max_error=args.max_error, miss_budget=args.miss_budget, keep_gains=args.keep_gains,
@@ -370,6 +379,13 @@ def test_the_blocks_of_each_file_run_as_written(rel, tmp_path, monkeypatch):
         elif b.lang in ("sh", "console"):
             for argv in commands(b):
                 _run_or_validate(b, argv)
+        elif b.lang == "toml" and b.text.startswith('kind = "emulate"'):
+            # `ismc run` of an emulate file serves the emulator until a signal: here it is loaded
+            # through every check `ismc run` makes before serving; it is served, stopped and its
+            # output read in test_hardware_world (ismc run as a process)
+            from ismc.experiments.experiment import load_experiment
+            (tmp_path / "experiment.toml").write_text(b.text)
+            assert load_experiment(tmp_path / "experiment.toml").kind == "emulate", b.where
         elif b.lang == "toml" and b.text.startswith("kind ="):
             (tmp_path / "experiment.toml").write_text(b.text)
             code, out, err = run_ismc(["run", "experiment.toml"])
