@@ -144,3 +144,15 @@ def test_fuzzed_simulate_arguments_exit_2_with_one_line_naming_the_flag_or_run(t
     else:
         assert code in (0, 1) and err == "", err
         assert "max |e| whole run [cm]" in out
+
+
+def test_a_grip_that_underflows_is_refused_in_one_line():
+    """Found by the campaign fuzzer: mu = 5e-324 passes mu >= 0, but mu middle_share m g underflows
+    to 0 N and the contact's time constant divided by it. Refused in one line, naming mu."""
+    from ismc.errors import ParameterError
+    from ismc.experiments.parameters import vary
+    from ismc.experiments.scenarios import paper_experiment
+    with pytest.raises(ParameterError, match=r"^Traction\.mu 4\.94066e-324 with middle_share 0\.166667 and "
+                                             r"weight 35\.316 N gives a middle wheel no grip"):
+        vary(paper_experiment("pid", "ideal"), {"mu": 5e-324})
+    assert vary(paper_experiment("pid", "ideal"), {"mu": 1e-300}).plant.traction.mu == 1e-300  # tiny, not 0

@@ -40,7 +40,7 @@ import math
 from typing import Annotated
 
 from ismc._jit import jitable
-from ismc.schema import Allowed, Field, NonNegative, Positive, params
+from ismc.schema import Allowed, Field, NonNegative, Positive, field_error, params
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -92,6 +92,10 @@ class Traction:
         if not self.enabled:
             return math.inf
         mg = mass * self.gravity
+        if not self.mu * self.middle_share * mg > 0.0:  # a middle wheel's grip that underflows to 0
+            raise field_error(self, "mu", f"{self.mu:g} with middle_share {self.middle_share:g} and weight "
+                              f"{mg:g} N gives a middle wheel no grip: mu must be 0 (no traction layer) or "
+                              f"large enough that mu middle_share m g > 0 N")
         sigma0 = self.mu * 0.5 * mg / self.breakaway_deflection
         compliance = wheel_radius ** 2 / self.wheel_inertia + 2.0 / mass + axle ** 2 / (2.0 * inertia)
         spring = math.sqrt(sigma0 * compliance)
