@@ -64,6 +64,14 @@ ARGS = {"A": (3, UINT16), "B": (0, None), "C": (2, INT32), "D": (2, INT32), "E":
         "O": (0, None), "P": (2, INT32)}
 
 
+def arguments_fit(spec, args) -> bool:
+    """Whether a command's integer arguments fit its (count, (lo, hi) or None) entry of an ARGS
+    table; a letter with no entry (spec None) takes nothing."""
+    if spec is None or len(args) != spec[0]:
+        return False
+    return spec[1] is None or all(spec[1][0] <= a <= spec[1][1] for a in args)
+
+
 def battery_volts(volts) -> float:
     """An emulated battery's voltage [V], checked: finite and in [0, 30]."""
     v = check_finite("battery", volts)
@@ -111,10 +119,7 @@ class KoalaFirmware:
             letter, args = P.parse_command(line)
         except KoalaProtocolError:
             return P.ERROR_REPLY
-        spec = ARGS.get(letter)
-        if spec is None or len(args) != spec[0]:
-            return P.ERROR_REPLY
-        if spec[1] is not None and not all(spec[1][0] <= a <= spec[1][1] for a in args):
+        if not arguments_fit(ARGS.get(letter), args):
             return P.ERROR_REPLY
         return getattr(self, f"_cmd_{letter}")(*args)
 

@@ -55,7 +55,7 @@ import math
 from ismc.errors import ParameterError
 from ismc.hardware import protocol as P
 from ismc.hardware.emulated_plant import EmulatedPlant
-from ismc.hardware.firmware import battery_volts
+from ismc.hardware.firmware import arguments_fit, battery_volts
 from ismc.hardware.protocol import KoalaProtocolError
 from ismc.hardware.world import US_ALL, World
 
@@ -126,10 +126,7 @@ class Koala25Firmware:
             letter, args = P.parse_command(line, symbols="?&")
         except KoalaProtocolError:
             return D.error_reply
-        spec = ARGS.get(letter)
-        if spec is None or len(args) != spec[0]:
-            return D.error_reply
-        if spec[1] is not None and not all(spec[1][0] <= a <= spec[1][1] for a in args):
+        if not arguments_fit(ARGS.get(letter), args):
             return D.error_reply
         name = {"?": "scan", "&": "magnetometer"}.get(letter, letter)
         return getattr(self, f"_cmd_{name}")(*args)
