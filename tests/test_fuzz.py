@@ -137,6 +137,8 @@ def test_fuzzed_simulate_arguments_exit_2_with_one_line_naming_the_flag_or_run(t
         except SystemExit as exc:
             code = exc.code
     out, err = out_buf.getvalue(), err_buf.getvalue()
+    # a kernel not yet in the cache announces its compile on stderr; that line is not an error
+    err = "".join(line for line in err.splitlines(keepends=True) if not line.startswith("ismc: compiling"))
     if code == 2:
         _one_line(err.strip())
         assert "Traceback" not in err
@@ -144,6 +146,20 @@ def test_fuzzed_simulate_arguments_exit_2_with_one_line_naming_the_flag_or_run(t
     else:
         assert code in (0, 1) and err == "", err
         assert "max |e| whole run [cm]" in out
+
+
+def test_an_absurd_control_period_is_refused_naming_ts():
+    """Found by the fuzzer above: with ts = 1e308 the substep count ts / max_step overflows to inf;
+    the refusal said "inf per sample" and named only max_step. It names --ts and says a number."""
+    import contextlib
+    import io
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exc:
+        main(["simulate", "--controller", "pid", "--t-end", "1e308", "--ts", "1e308"])
+    assert exc.value.code == 2
+    line = err.getvalue().strip().splitlines()[-1]
+    assert "--ts = 1e+308 s would need more than 1e+308 per sample" in line, line
+    assert "a ts of at most 100 s keeps h <= 0.01 s" in line and "inf" not in line, line
 
 
 def test_a_grip_that_underflows_is_refused_in_one_line():

@@ -49,11 +49,14 @@ def substep_plan(ts: float, max_step: float, inner_period: float | None = None, 
                                                           limit=MAX_SUBSTEPS)
     per_tick = (ts / ticks) / max_step
     if not per_tick * ticks <= MAX_SUBSTEPS:
-        raise ParameterError(f"{why} asks for RK4 substeps h <= {max_step:g} s, {per_tick * ticks:.3g} per "
-                             f"sample of Ts = {ts:g} s; at most {MAX_SUBSTEPS} are allowed (h >= "
-                             f"{ts / MAX_SUBSTEPS:g} s): a run would take hours", path=("max_step",),
-                             detail=f"asks for {per_tick * ticks:.3g} RK4 substeps per sample; at most "
-                                    f"{MAX_SUBSTEPS} are allowed")
+        # ts / max_step overflows to inf for an absurd ts: the line says a number, and names ts
+        # (which the command line calls --ts), since either can be what is wrong
+        n = per_tick * ticks
+        count = f"{n:.3g}" if math.isfinite(n) else "more than 1e+308"
+        raise ParameterError(f"{why} asks for RK4 substeps h <= {max_step:g} s, and ts = {ts:g} s would need {count} "
+                             f"per sample; at most {MAX_SUBSTEPS} are allowed (h >= {ts / MAX_SUBSTEPS:g} s; a ts of at most "
+                             f"{max_step * MAX_SUBSTEPS:g} s keeps h <= {max_step:g} s): a run would take hours", path=("max_step",),
+                             detail=f"asks for {count} RK4 substeps per sample; at most {MAX_SUBSTEPS} are allowed")
     per_tick = max(1, math.ceil(per_tick - _REL_TOL))
     return ticks * per_tick, ticks
 
