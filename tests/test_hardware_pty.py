@@ -375,9 +375,10 @@ def test_real_time_figure_eight_matches_simulate(emulator, tmp_path):
 # --------------------------------------------------------------------------- the safe stop, every way out
 
 def _last_motion_is_stop(emu):
-    """The last motion command the emulated robot took is D,0,0 and it reads back 0, 0."""
-    assert emu.wait_stopped(), emu.state()
-    s = emu.state()
+    """The last motion command the emulated robot took is D,0,0 and it reads back 0, 0 (on one
+    snapshot: a second read could see the wheels' creep after the stop, `wait_stopped`)."""
+    s = emu.wait_stopped()
+    assert s, emu.state()
     assert s["last_motion"] == b"D,0,0" and s["speeds"] == (0, 0)
     motion = [c for _, c, _ in emu.log if c[:1] in (b"CDP" if emu.robot == "koala" else b"DFKL")]
     assert motion[-1] == b"D,0,0"

@@ -218,15 +218,20 @@ class KoalaEmulator:
         with self.lock:
             self.firmware.set_battery(volts)
 
-    def wait_stopped(self, timeout: float = 3.0) -> bool:
-        """True once the set-point is (0, 0) and the measured speeds read (0, 0), within timeout [s]."""
+    def wait_stopped(self, timeout: float = 3.0) -> dict | None:
+        """The first `state` snapshot, within timeout [s], whose set-point is (0, 0) and whose
+        measured speeds read (0, 0); None if there is none (a snapshot is truthy).
+
+        Check a stop on the snapshot itself, not on a second `state()`: after ``D,0,0`` the
+        firmware PID's sum still holds the duty it had while driving and bleeds it out over a
+        few seconds (the wheels creep about 2 mm), so a later tick may measure one pulse."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             s = self.state()
             if s["set_point"] == (0, 0) and s["speeds"] == (0, 0):
-                return True
+                return s
             time.sleep(0.02)
-        return False
+        return None
 
     # ---------------------------------------------------------------- the thread
     def _advance_to(self, now: float) -> None:
