@@ -263,7 +263,7 @@ def test_drive_refuses_bad_input_with_exit_2_before_opening_the_port(capsys):
     code, _, err = _cli(capsys, "drive", "--port", port, "--controller", "pid", "--t-end", "1")
     assert code == 2 and err.count("\n") == 1 and "cannot open port '/nonexistent/koala'" in err
     code, _, err = _cli(capsys, "koala-emulator", "--link", "/tmp/x", "--fault", "melt:3")
-    assert code == 2 and "fault must be drop:N, corrupt:N, silent:N or delay:N:SECONDS" in err
+    assert code == 2 and "fault must be drop:N, corrupt:N, silent:N, lost:N or delay:N:SECONDS" in err
 
 
 @pytest.mark.parametrize("emulator", [{"faults": [Fault(kind="silent", at=0)]}], indirect=True)
@@ -276,20 +276,23 @@ def test_drive_says_when_the_robot_does_not_answer(emulator, capsys):
 
 def test_emulator_command_creates_the_link_and_ends_on_sigterm(tmp_path):
     link = tmp_path / "koala"
-    proc = _ismc("koala-emulator", "--link", str(link), "--baud", "38400")
+    proc = _ismc("koala-emulator", "--link", str(link), "--baud", "38400", "--fault", "lost:3")
     try:
         end = time.monotonic() + 60
         while not link.exists() and time.monotonic() < end and proc.poll() is None:
             time.sleep(0.05)
-        with KoalaDriver(str(link), baud=38400) as robot:
-            assert robot.read_counters() == (0, 0)
-            robot.set_speeds(10, 10)
+        with KoalaDriver(str(link), baud=38400, timeout=0.25) as robot:   # B is command 1
+            assert robot.read_counters() == (0, 0)                        # 2
+            with pytest.raises(KoalaProtocolError, match=r"^serial timeout: no complete reply to 'D,10,10'"):
+                robot.set_speeds(10, 10)                                  # 3, lost on the way
+            robot.set_speeds(10, 10)                                      # 4
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
     finally:
         proc.kill() if proc.poll() is None else None
     assert proc.returncode == 0, err
-    assert f"koala emulator: {link} -> /dev/pts/" in out and "stopped after" in out
+    assert f"koala emulator: {link} -> /dev/pts/" in out and "faults lost:3" in out
+    assert "stopped after 6 commands" in out   # the stop's D,0,0 and its E read-back
     assert not link.exists()
 
 
@@ -420,6 +423,19 @@ def test_stop_after_the_emulator_falls_silent(emulator):
     run = _run(emulator, stop_timeout=0.3)
     assert run.status == "timeout" and "NOT verified" in run.stop
     _last_motion_is_stop(emulator)  # the robot still heard D,0,0
+
+
+@both(faults=[Fault(kind="lost", at=3)])
+def test_stop_sends_d00_again_when_the_robot_never_got_it(emulator):
+    """B (command 1), D,30,30 (2); leaving the block, the stop's D,0,0 (3) never reaches the
+    robot (noise on the host-to-robot line): its reply times out and it is sent again (4)."""
+    with KoalaDriver(emulator.port, baud=emulator.baud, timeout=0.25) as robot:
+        robot.set_speeds(30, 30)
+        time.sleep(0.3)
+        assert emulator.state()["speeds"] != (0, 0)
+    _last_motion_is_stop(emulator)
+    sent = [(c, r) for _, c, r in emulator.log if c == b"D,0,0"]
+    assert len(sent) == 2 and sent[0][1] == b"" and sent[1][1] != b"", sent
 
 
 def test_an_obstacle_ahead_stops_the_robot(tmp_path):

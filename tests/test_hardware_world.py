@@ -107,6 +107,9 @@ def test_an_experiment_file_gives_the_emulator_its_world(tmp_path):
     assert exp.kind == "emulate" and exp.emulator.robot == "koala25" and exp.emulator.battery == 11.5
     assert exp.world == World(walls=[(0.66, -1.0, 0.66, 1.0)], obstacles=[(0.0, 0.5, 0.1)])
     assert World.load(f) == exp.world
+    f.write_text(EMULATE.format(out=tmp_path / "out", link=tmp_path / "k", robot="koala").replace(
+        "battery = 11.5", 'faults = ["lost:3", "drop:7"]'))
+    assert load_experiment(f).emulator.faults == ["lost:3", "drop:7"]
     with KoalaEmulator(robot=exp.emulator.robot, world=exp.world) as emu, KoalaDriver(emu.port) as robot:
         assert robot.dialect.name == "koala25" and robot.read_distances()[3] == 50
 

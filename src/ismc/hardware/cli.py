@@ -35,7 +35,7 @@ def register(sub, positive_float) -> None:
     emu.add_argument("--baud", type=int, choices=BAUD_RATES, default=None,
                      help="line rate whose bit time is modelled (default: the robot's, 9600 or 115200)")
     emu.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                     help="drop:N, corrupt:N, delay:N:SECONDS (SECONDS <= 60) or silent:N (repeatable)")
+                     help="drop:N, corrupt:N, delay:N:SECONDS (SECONDS <= 60), silent:N or lost:N (repeatable)")
     emu.add_argument("--world", default=None, metavar="FILE",
                      help="walls and obstacles from a TOML file ([world] as in an experiment file); "
                           "--wall and --obstacle add to them")

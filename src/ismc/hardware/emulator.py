@@ -24,7 +24,9 @@ Faults (`Fault`, commands counted from 1 as they arrive):
   corrupt:N    the reply to command N is garbled (it is executed);
   delay:N:S    every reply from command N on comes S seconds later;
   silent:N     no reply to any command after the N-th (they are still executed: a broken
-               robot-to-host line).
+               robot-to-host line);
+  lost:N       command N never reaches the robot: not executed, no reply (noise on the
+               host-to-robot line; commands after it are counted from N + 1).
 
 Unknown or malformed commands get the robot's error reply (``z,Protocol error`` on the
 pre-2.5 Koala, ``#,Protocol error`` on the 2.5), which the driver reports as a wrong reply.
@@ -44,14 +46,14 @@ from ismc.hardware.emulated_plant import EmulatedPlant
 from ismc.hardware.firmware import KoalaFirmware
 from ismc.hardware.world import World
 
-FAULT_KINDS = ("drop", "corrupt", "delay", "silent")
+FAULT_KINDS = ("drop", "corrupt", "delay", "silent", "lost")
 IDLE_STEP = 0.02  # [s] the plant is advanced at least this often while the line is idle
 MAX_DELAY = 60.0  # [s] longest delay fault: a longer one would outlive any run's timeout
 
 
 @dataclass(frozen=True, kw_only=True)
 class Fault:
-    """One injected fault: kind (drop | corrupt | delay | silent), at = command number N >= 1
+    """One injected fault: kind (drop | corrupt | delay | silent | lost), at = command number N >= 1
     (silent: N >= 0, silent:0 never answers), seconds = the added delay [s] (delay only, in
     (0, 60])."""
 
@@ -68,20 +70,20 @@ class Fault:
 
     @classmethod
     def parse(cls, text: str) -> "Fault":
-        """'drop:N', 'corrupt:N', 'silent:N' or 'delay:N:SECONDS'."""
+        """'drop:N', 'corrupt:N', 'silent:N', 'lost:N' or 'delay:N:SECONDS'."""
         if not isinstance(text, str):
-            raise ParameterError(f"fault must be a string drop:N, corrupt:N, silent:N or delay:N:SECONDS, "
+            raise ParameterError(f"fault must be a string drop:N, corrupt:N, silent:N, lost:N or delay:N:SECONDS, "
                                  f"got {type(text).__name__}")
         parts = text.split(":")
         kind = parts[0]
         want = 3 if kind == "delay" else 2
         if kind not in FAULT_KINDS or len(parts) != want:
-            raise ParameterError(f"fault must be drop:N, corrupt:N, silent:N or delay:N:SECONDS, got {text!r}")
+            raise ParameterError(f"fault must be drop:N, corrupt:N, silent:N, lost:N or delay:N:SECONDS, got {text!r}")
         try:
             at = int(parts[1])
             seconds = float(parts[2]) if kind == "delay" else 0.0
         except ValueError:
-            raise ParameterError(f"fault must be drop:N, corrupt:N, silent:N or delay:N:SECONDS "
+            raise ParameterError(f"fault must be drop:N, corrupt:N, silent:N, lost:N or delay:N:SECONDS "
                                  f"with N an integer and SECONDS a number, got {text!r}") from None
         return cls(kind=kind, at=at, seconds=seconds)
 
@@ -287,6 +289,9 @@ class KoalaEmulator:
             self.commands += 1
             n = self.commands
             self._advance_to(time.monotonic())
+            if any(f.kind == "lost" and n == f.at for f in self.faults):
+                self.log.append((t_rx, line, b""))
+                return
             reply = self._execute(line)
         for f in self.faults:
             if (f.kind == "drop" and n == f.at) or (f.kind == "silent" and n > f.at):
