@@ -140,7 +140,8 @@ def kernel_files(kernel_path: Path) -> set[Path]:
 # --------------------------------------------------------------- which lines numba compiles
 def line_kinds(path: Path) -> dict[int, str]:
     """For each line of a source file: 'compiled' (inside a function numba compiles; every line
-    of a kernel template), 'python' (inside a plain function or class) or 'module' (top level)."""
+    of a kernel template), 'python' (inside a plain function or method) or 'module' (top level,
+    a top-level class's own body included: a dataclass's field defaults run at import)."""
     tree = ast.parse(Path(path).read_bytes())
     n = len(Path(path).read_text().splitlines())
     kinds = {i: "module" for i in range(1, n + 1)}
@@ -157,6 +158,12 @@ def line_kinds(path: Path) -> dict[int, str]:
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
                 compiled = template or inside == "compiled" or any(
                     _COMPILING.search(ast.unparse(d)) for d in node.decorator_list)
+                if isinstance(node, ast.ClassDef) and not compiled:
+                    # a class body runs when the class is defined (at import, for a top-level
+                    # class): its field defaults and constants keep the enclosing kind; only
+                    # its methods' bodies run when called
+                    visit(node.body, inside)
+                    continue
                 kind = "compiled" if compiled else "python"
                 mark(node, kind)
                 visit(node.body, kind)

@@ -71,6 +71,14 @@ def test_line_kinds_tell_compiled_from_python_lines():
     assert kinds[body + 1] == "compiled"          # inside @njit
     assert kinds[post + 1] == "python"            # the Params check runs in the interpreter
     assert kinds[1] == "module"
+    # a dataclass's field default runs when the class is defined, at import, not in a test: it is
+    # a module-level line (the selection of every test that imports the file), not a 'python' one
+    # no test's coverage context ever sees (the first full run's heading_noise default: 0 tests)
+    sensors = (PKG / "models/layers/sensors.py").read_text().splitlines()
+    default = next(i for i, ln in enumerate(sensors, 1) if ln.strip().startswith("heading_noise:"))
+    method = next(i for i, ln in enumerate(sensors, 1) if ln.strip().startswith("def noisy"))
+    skinds = covmap.line_kinds(PKG / "models/layers/sensors.py")
+    assert skinds[default] == "module" and skinds[method + 1] == "python"
     # every line of a kernel template is compiled into the kernels
     loop = covmap.line_kinds(PKG / "simulation/kernel/loop.py")
     fold = next(i for i, ln in enumerate((PKG / "simulation/kernel/loop.py").read_text().splitlines(), 1)
