@@ -36,7 +36,11 @@ it differs from what the parsers say now). `ismc SUBCOMMAND --help` prints the s
 Conventions every subcommand keeps: a bad input is refused in one line, `ismc SUBCOMMAND: error:
 ...`, with exit code 2 before any work (the refusals are listed in [Bad inputs](errors.md)); a
 mistyped option, subcommand or choice gets a "did you mean"; Ctrl-C (SIGINT) ends with exit
-code 130 and SIGTERM with 143, keeping whole what was finished. The `--controller` choices are
+code 130 and SIGTERM with 143, keeping whole what was finished. Every subcommand that computes
+or writes (`simulate`, `batch`, `compare`, `tune`, `reproduce`, `run`, `drive`) takes `--check`:
+it makes the checks it makes before its work (output directory, files, memory and disk,
+feasibility, a campaign's plan), says in one line what it would do, and exits 0 without
+computing, compiling or writing anything (`drive --check` does not open the port). The `--controller` choices are
 the built-in laws; a law installed from another package (entry point group `ismc.laws`) adds
 its names to them.
 """

@@ -9,9 +9,9 @@ with ``ismc run``; the entry-point snippet is checked against the example packag
 must say what it is.
 
 Commands and blocks too long for the suite (this file may add at most about a minute of
-CPU to `make test`) are listed below, each with its reason and its cost; they are run through
-the real parser and the checks the command makes before any work (the same functions, named
-in `_validate`), and with ``ISMC_DOCS_RUN_ALL=1`` they are run for real instead. Commands that
+CPU to `make test`) are listed below, each with its reason and its cost; they are run as written
+plus ``--check`` (`ismc.checkmode`: the command's own checks before any work, then exit 0 with
+nothing computed or written), and with ``ISMC_DOCS_RUN_ALL=1`` they are run for real instead. Commands that
 cannot run here at all (installing into the environment, ``make`` targets, a Dask cluster on
 other machines) are listed with their reason. A command on a serial port runs as written: with
 no robot on the machine it passes every check before the port and ends at opening it, which
@@ -39,7 +39,7 @@ FILES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 LANGS = {"python", "sh", "console", "toml", "text"}
 RUN_ALL = os.environ.get("ISMC_DOCS_RUN_ALL") == "1"
 
-# ---- commands not run for real in the suite: parsed and checked before work (`_validate`);
+# ---- commands not run for real in the suite: run with --check (the command's checks before work);
 # ISMC_DOCS_RUN_ALL=1 runs them. The costs: CPU seconds on the 2-core reference machine with
 # warm kernel caches and 1 numba thread, measured for the 1000-run campaigns (4.6 s, 1.9-3.7 ms
 # a run by the machine's load) and estimated from them for the others.
@@ -187,64 +187,10 @@ def run_ismc(argv) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def _validate(argv) -> None:
-    """Parse `ismc ARGV` with the real parser and make the checks its command makes before any
-    work, as the command does them (the functions named in each branch), raising on a refusal."""
-    from ismc.cli import _parser
-    from ismc.resources import check_output_dir
-    args = _parser().parse_args(argv[1:])
-    if args.command == "simulate":   # cli._simulate, up to simulate()
-        from ismc.cli import speed_lead, window
-        from ismc.experiments.scenarios import paper_experiment
-        from ismc.experiments.scenarios import SCENARIOS
-        from ismc.references.options import reference_from_args
-        if args.out is not None:
-            check_output_dir("--out", args.out)
-        plant = SCENARIOS[args.scenario]()
-        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
-        cfg = paper_experiment(args.controller, args.scenario, args.torque_limit, args.traction_control,
-                               reference=reference, ts=args.ts, t_end=args.t_end,
-                               seed=args.seed, speed_lead=speed_lead(args.speed_lead))
-        cfg.replace(transient_s=window(args.transient, cfg.end_time))
-    elif args.command == "batch":   # batch_cli.main, up to the plan
-        from ismc.experiments import batch_cli
-        from ismc.experiments import campaign as C
-        check_output_dir("--out", args.out, campaign=True)
-        spec = batch_cli._spec(args)
-        if args.engine == "dask":
-            C.DaskEngine(workers=args.workers, scheduler=args.scheduler)
-        C.prepare(spec, args.out, overwrite=args.overwrite)
-    elif args.command == "tune":   # cli._tune, up to T.tune
-        from ismc.experiments import tune as T
-        from ismc.experiments.batch_cli import _ranges
-        kwargs = {"ranges": _ranges(args.vary)} if args.vary is not None else {}
-        T.TuneSpec(law=args.controller, gains=_ranges(args.gain), runs=args.runs, trials=args.trials,
-                   seed=args.seed, scenario=args.scenario, t_end=args.t_end, transient_s=args.transient,
-                   quantile=args.quantile, tv_max=args.tv_max, **kwargs)
-        T._optuna()
-        check_output_dir("--out", args.out)
-    elif args.command == "reproduce":   # cli._dispatch's reproduce branch, up to reproduce()
-        from ismc.cli import speed_lead
-        from ismc.experiments.reproduce import configs
-        check_output_dir("--out", args.out)
-        configs(args.scenario, t_end=args.t_end, transient_s=args.transient,
-                speed_lead=speed_lead(args.speed_lead), traction_control=args.traction_control)
-    elif args.command == "drive":   # hardware.cli._drive, up to opening the port
-        from ismc.hardware.cli import _speed_lead
-        from ismc.hardware.drive import DriveConfig
-        from ismc.experiments.scenarios import koala_speed
-        from ismc.references.options import reference_from_args
-        plant = koala_speed()
-        reference = reference_from_args(args, robot=plant.robot, torque_limit=plant.actuator.torque_limit)
-        DriveConfig(controller=args.controller, reference=reference,
-                    t_end=reference.duration if args.t_end is None else args.t_end,
-                    max_error=args.max_error, miss_budget=args.miss_budget, keep_gains=args.keep_gains,
-                    stop_proximity=args.stop_proximity or None, min_battery=args.min_battery or None,
-                    sensor_every=args.sensor_every, speed_lead=_speed_lead(args.speed_lead))
-        if args.out is not None:
-            check_output_dir("--out", args.out)
-    else:
-        raise AssertionError(f"no validation path for {key(argv)!r}: run it, or add one")
+def _check(argv) -> None:
+    """`ismc ARGV --check`: the command's own checks before any work pass (exit 0, its one line)."""
+    code, out, err = run_ismc([*argv[1:], "--check"])
+    assert code == 0 and f"{key(argv[:2])} --check: every check passed" in out, (key(argv), out, err)
 
 
 # ------------------------------------------------------------------------------ the inventory
@@ -284,13 +230,13 @@ def _run_or_validate(block: Block, argv: list[str]) -> None:
                 code, out, err = run_ismc(argv[1:])
                 assert code == 0, (block.where, text, err[-2000:])
             else:   # the rehearsal runs for real in its own (real-time) test
-                _validate(argv)
+                _check(argv)
             return
         # a campaign in a directory of its own, as on a fresh machine: the docs reuse out/mc for
         # campaigns of other specs, which would refuse one another
         with _fresh_dir():
             if not RUN_ALL:
-                _validate(argv)
+                _check(argv)
                 return
             code, out, err = run_ismc(argv[1:])
         assert code == 0, (block.where, text, err[-2000:])
@@ -393,20 +339,18 @@ def test_the_blocks_of_each_file_run_as_written(rel, tmp_path, monkeypatch):
             assert "nan" not in out.split(), (b.where, out)
 
 
-def test_the_validated_commands_are_refused_when_wrong(tmp_path, monkeypatch):
-    """The validation path refuses what the command refuses (so it is not a test that cannot fail)."""
-    from ismc.errors import ParameterError
+def test_the_checked_commands_are_refused_when_wrong(tmp_path, monkeypatch):
+    """--check refuses what the command refuses (so `_check` is not a test that cannot fail)."""
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(ParameterError, match="runs"):
-        _validate(["ismc", "batch", "--runs", "0", "--controller", "ismc", "--out", "out/x"])
-    with pytest.raises(ParameterError, match="law"):
-        _validate(["ismc", "tune", "--controller", "ismc", "--gain", "law.nosuch=1:2", "--out", "out/t"])
-    with pytest.raises(ParameterError):
-        _validate(["ismc", "reproduce", "--t-end", "10", "--transient", "20"])
-    with pytest.raises(ParameterError, match="transient"):
-        _validate(["ismc", "simulate", "--t-end", "10", "--transient", "20"])
-    with pytest.raises(ParameterError, match="speed-lead"):
-        _validate(["ismc", "drive", "--port", "/tmp/none", "--controller", "pid", "--speed-lead", "nosuch.toml"])
+    for argv, word in [(["batch", "--runs", "0", "--controller", "ismc", "--out", "out/x"], "--runs"),
+                       (["tune", "--controller", "ismc", "--gain", "law.nosuch=1:2", "--out", "out/t"], "law"),
+                       (["reproduce", "--t-end", "10", "--transient", "20"], "transient"),
+                       (["simulate", "--t-end", "10", "--transient", "20"], "transient"),
+                       (["drive", "--port", "/tmp/none", "--controller", "pid", "--speed-lead", "nosuch.toml"],
+                        "speed-lead")]:
+        code, out, err = run_ismc([*argv, "--check"])
+        assert code == 2 and word in err and err.count("\n") == 1 and out == "", (argv, out, err)
+    assert not list(tmp_path.iterdir())
 
 
 def test_the_entry_point_snippet_is_the_example_package_s():
@@ -462,16 +406,14 @@ def test_the_outside_law_commands_run_as_written(tmp_path):
             assert proc.returncode == 0, (argv, proc.stderr[-2000:])
             assert "nan" not in proc.stdout.split(), proc.stdout
             continue
-        # by default validated (OUTSIDE_LAW_COST): the real parser, which lists sampled-pd only
-        # if the entry point is found, and the checks before any work
-        script = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
-                  f"import test_docs_blocks as t; t._validate({argv!r}); print('valid')")
-        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=work,
-                              timeout=300)
-        assert proc.returncode == 0 and proc.stdout.strip() == "valid", (argv, proc.stderr[-2000:])
+        # by default checked (OUTSIDE_LAW_COST): the real parser, which lists sampled-pd only
+        # if the entry point is found, and the command's checks before any work (--check)
+        check = [sys.executable, "-m", "ismc", *argv[1:], "--check"]
+        proc = subprocess.run(check, capture_output=True, text=True, env=env, cwd=work, timeout=300)
+        assert proc.returncode == 0 and "--check: every check passed" in proc.stdout, (argv, proc.stderr[-2000:])
     # without the package the same check refuses the law: the entry point is what registers it
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=work, timeout=300)
-    assert proc.returncode != 0 and "invalid choice: 'sampled-pd'" in proc.stderr, proc.stderr[-2000:]
+    proc = subprocess.run(check, capture_output=True, text=True, cwd=work, timeout=300)
+    assert proc.returncode == 2 and "invalid choice: 'sampled-pd'" in proc.stderr, proc.stderr[-2000:]
 
 
 @pytest.mark.realtime

@@ -9,6 +9,7 @@ import signal
 import sys
 import threading
 
+from ismc.checkmode import passed
 from ismc.errors import ParameterError, as_flags, check_positive
 from ismc.resources import check_output_dir
 
@@ -100,6 +101,7 @@ def _version() -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from ismc.checkmode import add_check
     from ismc.control.registry import commands, law_names
     from ismc.experiments import batch_cli
     from ismc.experiments.scenarios import SCENARIOS
@@ -137,6 +139,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default=None, metavar="DIR",
                      help="write arrays.npz and config.json here (draw them with `ismc plot DIR`)")
     sim.add_argument("--speed-lead", default=None, metavar="FILE|S", help=_LEAD_HELP)
+    add_check(sim)
     sim.set_defaults(parser=sim)
 
     rep = sub.add_parser("reproduce", help="the paper's experiment: figures, metrics.json, report.html",
@@ -162,6 +165,7 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-progress", action="store_true",
                      help="no progress lines on stderr (one per step by default)")
     rep.add_argument("--speed-lead", default=None, metavar="FILE|S", help=_LEAD_HELP)
+    add_check(rep)
     rep.set_defaults(parser=rep)
 
     idf = sub.add_parser("identify", help="measure a speed robot's ramp lag, the speed path's lead",
@@ -248,6 +252,7 @@ def _parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", default="out/compare", metavar="DIR",
                       help="where compare.json and compare.html go (default: %(default)s)")
     cmp_.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    add_check(cmp_)
     cmp_.set_defaults(parser=cmp_)
 
     tun = sub.add_parser("tune", help="search a law's gains that minimize a campaign quantile (optuna)",
@@ -278,6 +283,7 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--tv-max", type=_positive_float, default=None, metavar="NM",
                      help="feasible only if the median torque total variation is at most NM [N m]")
     tun.add_argument("--out", required=True, metavar="DIR", help="the study directory")
+    add_check(tun)
     tun.set_defaults(parser=tun)
 
     crep = sub.add_parser("report", help="HTML report of a campaign directory (ismc batch --out)",
@@ -315,6 +321,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true",
                      help="campaigns: replace what DIR holds instead of refusing it (the same campaign resumes)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
+    add_check(run)
     run.set_defaults(parser=run)
 
     # ---- hardware: `koala-emulator`, `drive` (ismc/hardware/cli.py)
@@ -348,13 +355,19 @@ def _simulate(args, ap) -> int:
                                   torque_limit=cfg.plant.actuator.torque_limit, what=f"--scenario {args.scenario}")
         if args.plant != "analytic":  # as `ismc reproduce --plant mujoco` runs it
             from ismc.plants import MUJOCO_PLANTS
-            from ismc.plants.mujoco_koala import prepare, simulate_mujoco
+            from ismc.plants.mujoco_koala import check_mujoco_run, prepare, simulate_mujoco
             robot = MUJOCO_PLANTS[args.plant]
             cfg = prepare(cfg, args.torque_limit, robot=robot, mu=args.mu)
             try:  # refuses what the MuJoCo plant does not model, up front
-                result = simulate_mujoco(cfg, robot=robot, mu=args.mu)
+                if args.check:
+                    check_mujoco_run(cfg, robot=robot, mu=args.mu)
+                else:
+                    result = simulate_mujoco(cfg, robot=robot, mu=args.mu)
             except ParameterError as exc:
                 raise ParameterError(f"--plant {args.plant}: {exc}") from None
+        elif args.check:
+            from ismc.simulation.simulate import check_run
+            check_run(cfg)
         else:
             result = simulate(cfg)  # refuses a record that will not fit in memory before running
     except ParameterError as exc:
@@ -364,13 +377,17 @@ def _simulate(args, ap) -> int:
             ap.error(f"--ts {args.ts:g} s must be longer than --scenario {args.scenario}'s command latency "
                      f"{lat:g} s (a command acts within its own sample); give a longer --ts or --scenario ideal")
         ap.error(as_flags(str(exc), ("t_end", "ts", "seed", "speed_lead")))
-    m = compute_metrics(result)
     on = {"analytic": "", "mujoco": " on the MuJoCo plant",
           "mujoco-diffdrive": " on the MuJoCo plant (two-wheel diffdrive)"}[args.plant]
     on += f", floor mu {args.mu:g}" if args.mu is not None else ""
     print(feasible)
-    print(f"{args.controller} on {describe(cfg.reference)}, scenario {args.scenario}{on}, "
-          f"{cfg.end_time:g} s, Ts = {cfg.ts:g} s: {result.status}")
+    what = (f"{args.controller} on {describe(cfg.reference)}, scenario {args.scenario}{on}, "
+            f"{cfg.end_time:g} s, Ts = {cfg.ts:g} s")
+    if args.check:
+        return passed("ismc simulate", f"run {what} ({cfg.n_samples} samples)"
+                      + (f" and write it to {args.out}" if args.out else ""))
+    m = compute_metrics(result)
+    print(f"{what}: {result.status}")
     print(format_metrics({args.controller: m}, window_s=cfg.transient_s))
     if args.out:
         from ismc.io.store import save_result
@@ -513,6 +530,9 @@ def _run(args, argv) -> int:
                 from ismc.io.tomlfile import key_line, read_toml
                 line = key_line(read_toml(args.file)[1], ("out",))
                 raise ParameterError(f"{args.file}:{line}: {exc}" if line else f"{args.file}: {exc}") from None
+        if args.check:
+            from ismc.experiments.experiment import check_experiment
+            return passed("ismc run", check_experiment(exp, overwrite=args.overwrite))
         command = command_line() if argv is None else shlex.join(["ismc", *argv])
         return run_experiment(exp, overwrite=args.overwrite, progress=not args.no_progress, command=command)
     except (ParameterError, DatasetError) as exc:
@@ -612,9 +632,12 @@ def _compare(args, command: str) -> int:
             kwargs["transient_s"] = args.transient
         ranges = _ranges(args.vary) if args.vary is not None else C.JUDGING_RANGES
         spec = C.CompareSpec.from_mapping(ranges, t_end=args.t_end, scenario=args.scenario, **kwargs)
-        C.check_out_dir(args.out)
+        C.check_out_dir(args.out, create=not args.check)
     except ParameterError as exc:
         args.parser.error(_window_flags(str(exc)))
+    if args.check:
+        return passed("ismc compare", f"run {len(spec.laws)} laws ({', '.join(spec.laws)}) on {spec.runs} runs "
+                                      f"each and write the table to {args.out}")
     progress = None if args.no_progress else (lambda line: _progress(f"ismc compare: {line}"))
     result = C.run_comparison(spec, progress=progress, command=command)
     print(C.format_table(result))
@@ -667,6 +690,9 @@ def _tune(args) -> int:
                           transient_s=args.transient, quantile=args.quantile, tv_max=args.tv_max, **kwargs)
         T._optuna()
         check_output_dir("--out", args.out)
+        if args.check:
+            return passed("ismc tune", f"search {', '.join(spec.gains)} of {spec.law} over {spec.trials} trials "
+                                       f"of {spec.runs} runs each, into {args.out}")
         result = T.tune(spec, args.out, echo=lambda line: _progress(f"ismc tune: {line}"))
     except ParameterError as exc:
         args.parser.error(as_flags(_window_flags(str(exc)), ("runs", "seed", "trials", "quantile", "tv_max", "t_end")))
@@ -704,6 +730,10 @@ def _dispatch(argv) -> int:
             if args.mu is not None and args.plant == "analytic":
                 raise ParameterError("--mu sets a MuJoCo plant's floor: give --plant mujoco or mujoco-diffdrive "
                                      "(the analytic plant's floor is the --scenario's)")
+            if args.check:
+                return passed("ismc reproduce", f"run the paper's three runs (PID, ISMC, ISMC with sign()) on "
+                                                f"--scenario {args.scenario}, --plant {args.plant}, and write "
+                                                f"the figures, metrics.json and report.html to {args.out}")
             reproduce(args.out, scenario=args.scenario, echo=print, plant=args.plant, mu=args.mu,
                       t_end=args.t_end, transient_s=args.transient, speed_lead=lead,
                       traction_control=args.traction_control,

@@ -74,6 +74,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     add_floor_options(parser)
     parser.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    from ismc.checkmode import add_check
+    add_check(parser)
     parser.add_argument("--t-end", type=float, default=None, metavar="S",
                         help="run length [s], a whole number of Ts (default: the experiment's 80 s)")
     parser.add_argument("--transient", type=float, default=None, metavar="S",
@@ -230,6 +232,11 @@ def main(args: argparse.Namespace) -> int:
         return 130
     out = plan.out
     print(f"{PROG}: {args.feasibility_line}", file=sys.stderr)
+    if args.check:
+        from ismc.checkmode import passed
+        where = ("in this process" if args.engine != "dask" else f"on the Dask cluster at {args.scheduler}"
+                 if args.scheduler else f"on a local Dask cluster of {args.workers or 'the default'} workers")
+        return passed(PROG, f"run the campaign into {out} {where}: {plan.line()}")
     print(f"{PROG}: {plan.line()}", file=sys.stderr)
     stop = C.StopRequest()
     try:

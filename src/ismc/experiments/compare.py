@@ -299,12 +299,15 @@ def _json_safe(v):
     return v
 
 
-def check_out_dir(out: str | os.PathLike) -> Path:
+def check_out_dir(out: str | os.PathLike, *, create: bool = True) -> Path:
     """Create `out` if needed and check a file can be written there, before any work; a
-    one-line ParameterError otherwise."""
+    one-line ParameterError otherwise. create=False (``--check``): only the checks of
+    `ismc.resources.check_output_dir`, which probes the nearest existing parent, nothing created."""
     from ismc.resources import check_output_dir
 
     p = check_output_dir("--out", out)
+    if not create:
+        return p
     try:
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=p, prefix=".ismc-compare-probe-")

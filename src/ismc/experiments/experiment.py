@@ -495,16 +495,20 @@ def _run_simulate(exp: Experiment, *, echo: Callable[[str], object], **_) -> int
     return 0 if result.status == "ok" else 1
 
 
-def _run_campaign(exp: Experiment, *, echo, overwrite: bool = False, progress: bool = True, **_) -> int:
+def _campaign_spec(exp: Experiment):
     from ismc.experiments import campaign as C
     from ismc.references.options import describe
-
     opt = exp.campaign
-    spec = C.CampaignSpec.from_config(exp.config, {k: tuple(v) for k, v in opt.vary.items()}, runs=opt.runs,
+    return C.CampaignSpec.from_config(exp.config, {k: tuple(v) for k, v in opt.vary.items()}, runs=opt.runs,
                                       seed=opt.seed, record=opt.record, chunk_size=opt.chunk_size,
                                       labels={"prog": "ismc run", "scenario": exp.data["start"]["scenario"],
                                               "reference": describe(exp.config.reference)})
-    plan = C.prepare(spec, exp.out, overwrite=overwrite)
+
+
+def _run_campaign(exp: Experiment, *, echo, overwrite: bool = False, progress: bool = True, **_) -> int:
+    from ismc.experiments import campaign as C
+
+    plan = C.prepare(_campaign_spec(exp), exp.out, overwrite=overwrite)
     echo(f"ismc run: {plan.line()}")
     stop = C.StopRequest()
     with C.stop_signals(stop):
@@ -620,6 +624,38 @@ _KINDS = {"simulate": ("start", "config"), "campaign": ("start", "config", "camp
           "emulate": ("emulator", "world")}
 RUNNERS = {"simulate": _run_simulate, "campaign": _run_campaign, "reproduce": _run_reproduce,
            "compare": _run_compare, "tune": _run_tune, "emulate": _run_emulate}
+
+
+def check_experiment(exp: Experiment, *, overwrite: bool = False) -> str:
+    """Every refusal `run_experiment(exp, overwrite=overwrite)` makes before its work, with
+    nothing computed, compiled or written (``ismc run FILE --check``; the file itself was checked
+    by `load_experiment`): the output directory, a simulation's record and packing, a campaign's
+    plan (its directory, what is stored there, memory and disk). Returns what the run would do,
+    in words."""
+    from ismc.references.options import describe
+    from ismc.resources import check_output_dir
+
+    check_output_dir("out", exp.out, campaign=exp.kind == "campaign")
+    if exp.kind == "simulate":
+        from ismc.simulation.simulate import check_run
+        cfg = exp.config
+        check_run(cfg)
+        return (f"run {cfg.controller.name} on {describe(cfg.reference)}, {cfg.end_time:g} s, Ts = {cfg.ts:g} s "
+                f"({cfg.n_samples} samples), into {exp.out}")
+    if exp.kind == "campaign":
+        from ismc.experiments import campaign as C
+        return f"run the campaign into {exp.out}: {C.prepare(_campaign_spec(exp), exp.out, overwrite=overwrite).line()}"
+    if exp.kind == "reproduce":
+        return f"reproduce the paper on scenario {exp.reproduce.scenario}, into {exp.out}"
+    if exp.kind == "compare":
+        laws = exp.compare.laws
+        return f"compare {len(laws)} laws ({', '.join(laws)}) on {exp.compare.runs} runs each, into {exp.out}"
+    if exp.kind == "tune":
+        t = exp.tune
+        return f"search {', '.join(t.gains)} of {t.law} over {t.trials} trials of {t.runs} runs, into {exp.out}"
+    opt = exp.emulator
+    return (f"serve a {opt.robot} emulator at {opt.link} ({len(exp.world.walls)} walls, "
+            f"{len(exp.world.obstacles)} obstacles, faults {', '.join(opt.faults) or 'none'}) until a signal")
 
 
 def run_experiment(exp: Experiment, *, echo: Callable[[str], object] = print, overwrite: bool = False,

@@ -90,6 +90,8 @@ def register(sub, positive_float) -> None:
     drv.add_argument("--speed-lead", default=None, metavar="FILE|S",
                      help="the set-points' lead: an identification of this robot (ismc identify --port "
                           "--out FILE) or seconds in [0, 2] (default: the firmware's ramp lag, 0.112 s)")
+    from ismc.checkmode import add_check
+    add_check(drv)
     drv.set_defaults(parser=drv)
 
 
@@ -208,6 +210,15 @@ def _drive(args) -> int:
         ap.error(f"reference {describe(reference)} is infeasible for the Koala: {feasibility_problems(feas)}; "
                  f"refusing to start")
     print(f"ismc drive: {feasibility_line(feas)}", flush=True)
+    if args.check:
+        from ismc.checkmode import passed
+        from ismc.references.options import describe
+        rate = (f"at {args.baud} baud" if args.baud is not None else
+                "at the rate the robot answers at (its line-rate check is made then)")
+        return passed("ismc drive", f"drive {args.controller} on {describe(reference)} for {cfg.t_end:g} s "
+                                    f"({cfg.n_samples} samples) on {args.port} {rate}"
+                                    + (f", recording to {args.out}" if args.out else "")
+                                    + "; the port was not opened")
 
     from ismc.hardware.driver import KoalaDriver
     from ismc.hardware.protocol import KoalaProtocolError

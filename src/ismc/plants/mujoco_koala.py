@@ -424,14 +424,10 @@ def mujoco_config(config: SimulationConfig, facts: ModelFacts | None = None) -> 
     return config.replace(plant=dataclasses.replace(config.plant, robot=facts.robot()))
 
 
-def simulate_mujoco(config: SimulationConfig, *, path: str | None = None, robot="koala",
-                    mu: float | None = None) -> SimulationResult:
-    """Run `config` (controller, reference, ts, t_end, initial pose and velocity, plant layers)
-    on the MuJoCo `robot` ("koala" or "diffdrive", `ROBOTS`; or the MJCF at `path` with the
-    robot's names), on a floor of tyre friction `mu` (default: the MJCF's). The controller is run
-    as given (`prepare` makes it the robot's, and tells it the floor or not). Returns a
-    `SimulationResult` with the analytic simulator's record layout (N_REC columns, rows k = 0..N
-    at t_k = k ts) and kernel_metrics from the same fold."""
+def check_mujoco_run(config: SimulationConfig, *, path: str | None = None, robot="koala", mu: float | None = None):
+    """Every refusal `simulate_mujoco` makes before its run (``ismc simulate --plant mujoco
+    --check``): the memory of the record, the robot, the MJCF and its floor against the plant's
+    traction model. Returns (robot spec, the MJCF's facts, the config on the MJCF's robot)."""
     if not isinstance(config, SimulationConfig):
         raise ParameterError(f"config must be a SimulationConfig, got {type(config).__name__}")
     from ismc.resources import check_memory
@@ -443,7 +439,18 @@ def simulate_mujoco(config: SimulationConfig, *, path: str | None = None, robot=
     if tr.enabled and abs(tr.mu - facts.mu) > 1e-9:
         raise ParameterError(f"plant.traction.mu = {tr.mu:g} is not the MJCF's tyre friction ({facts.mu:g}): the "
                              f"MuJoCo plant's contact is its own; build it on that floor (mu=..., --mu)")
-    cfg = mujoco_config(config, facts)
+    return spec, facts, mujoco_config(config, facts)
+
+
+def simulate_mujoco(config: SimulationConfig, *, path: str | None = None, robot="koala",
+                    mu: float | None = None) -> SimulationResult:
+    """Run `config` (controller, reference, ts, t_end, initial pose and velocity, plant layers)
+    on the MuJoCo `robot` ("koala" or "diffdrive", `ROBOTS`; or the MJCF at `path` with the
+    robot's names), on a floor of tyre friction `mu` (default: the MJCF's). The controller is run
+    as given (`prepare` makes it the robot's, and tells it the floor or not). Returns a
+    `SimulationResult` with the analytic simulator's record layout (N_REC columns, rows k = 0..N
+    at t_k = k ts) and kernel_metrics from the same fold."""
+    spec, facts, cfg = check_mujoco_run(config, path=path, robot=robot, mu=mu)
     sim = KoalaSim(cfg.plant, path=path, robot=spec, mu=mu)
     ts, n = cfg.ts, cfg.n_samples
     steps = _steps_per_sample(ts, sim.h)

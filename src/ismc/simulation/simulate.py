@@ -35,6 +35,22 @@ def _packed(config: SimulationConfig):
         return pack([config])
 
 
+def check_run(config: SimulationConfig, *, record: bool = True):
+    """Every refusal `simulate(config, record=record)` makes before its run, with nothing compiled
+    or run (``ismc simulate --check``): the types, the memory of the record, the packing (the
+    substep plan, the parameter rows). Returns the packed batch of one."""
+    if not isinstance(config, SimulationConfig):
+        from ismc.errors import ParameterError
+        raise ParameterError(f"config must be a SimulationConfig, got {type(config).__name__}")
+    if not isinstance(record, (bool, np.bool_)):
+        from ismc.errors import ParameterError
+        raise ParameterError(f"record must be True or False, got {fmt_value(record)}")
+    if record:  # the record is allocated whole before the run: refuse what will not fit
+        check_memory(f"record=True for {config.n_samples} samples", (config.n_samples + 1) * L.N_REC * 8,
+                     "use record=False (metrics only) or a shorter t_end")
+    return _packed(config)
+
+
 def simulate(config: SimulationConfig, *, record: bool = True) -> SimulationResult:
     """Run `config` in its compiled loop. With record=False only the metrics are kept.
 
@@ -45,16 +61,7 @@ def simulate(config: SimulationConfig, *, record: bool = True) -> SimulationResu
     >>> r.status, r.error.shape
     ('ok', (41, 2))
     """
-    if not isinstance(config, SimulationConfig):
-        from ismc.errors import ParameterError
-        raise ParameterError(f"config must be a SimulationConfig, got {type(config).__name__}")
-    if not isinstance(record, (bool, np.bool_)):
-        from ismc.errors import ParameterError
-        raise ParameterError(f"record must be True or False, got {fmt_value(record)}")
-    if record:  # the record is allocated whole before the run: refuse what will not fit
-        check_memory(f"record=True for {config.n_samples} samples", (config.n_samples + 1) * L.N_REC * 8,
-                     "use record=False (metrics only) or a shorter t_end")
-    p = _packed(config)
+    p = check_run(config, record=record)
     records = np.full((1, int(p.n_samples[0]) + 1 if record else 1, L.N_REC), np.nan)
     met = np.zeros((1, N_METRICS))
     status = np.zeros(1, dtype=np.int64)
