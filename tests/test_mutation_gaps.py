@@ -45,7 +45,7 @@ from ismc.models.robot import RobotParams
 from ismc.references.trajectories import CIRCLE, Circle, FigureEight, Line, evaluate_reference
 from ismc.simulation import layout as LAYOUT
 from ismc.simulation.config import SimulationConfig, start_on_reference
-from ismc.simulation.metrics import METRIC_NAMES, N_ACC, acc_finalize, acc_update, compute_metrics
+from ismc.simulation.metrics import METRIC_NAMES, N_ACC, N_METRICS, acc_finalize, acc_update, compute_metrics, fold_record
 from ismc.simulation.packing import controller_record, kernel_seed
 from ismc.simulation.simulate import simulate
 from ismc.simulation.step import StepController
@@ -431,6 +431,19 @@ def test_secondary_metrics_equal_an_independent_numpy_computation(saturating_ism
     for name in METRIC_NAMES:
         assert r.kernel_metrics[name] == pytest.approx(expected[name], rel=1e-9), name
         assert stored[name] == pytest.approx(expected[name], rel=1e-9), name
+
+
+def test_a_record_of_the_wrong_width_is_refused_naming_both_widths():
+    """fold_record (the MuJoCo plant's metrics) checks the record's columns before any work:
+    the message names the layout's width and the record's, so a record built for another
+    layout version is told apart from a truncated one."""
+    out = np.zeros(N_METRICS)
+    for width in (LAYOUT.N_REC - 1, LAYOUT.N_REC + 2):
+        rec = np.zeros((4, width))
+        with pytest.raises(ValueError) as err:
+            fold_record(rec, 3, TS, 0.0, 0.0381, 0.0381, 0.3, out)
+        assert str(err.value) == f"record must have {LAYOUT.N_REC} columns (layout.RECORD), got {width}"
+    assert not out.any()   # refused before anything was folded
 
 
 def test_metric_accumulator_by_hand():
