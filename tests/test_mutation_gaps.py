@@ -262,6 +262,8 @@ def test_each_layer_switch_turns_on_with_any_of_its_fields():
     assert not Actuator().has_lag and not Actuator().has_envelope
     # any positive lag switches it on (one under NEGLIGIBLE_LAG is simulated at that floor)
     assert Actuator(lag=1e-6).has_lag and Actuator(lag=1e-6).simulated_lag == NEGLIGIBLE_LAG
+    # no lag is simulated as no lag (0, not the floor), a lag above the floor as itself
+    assert Actuator().simulated_lag == 0.0 and Actuator(lag=0.02).simulated_lag == 0.02
     assert Actuator(stall_torque=0.6, no_load_speed=12.0).has_envelope
     assert SpeedInterface().mode == SPEED_OFF and not SpeedInterface().ticks_on_board
     for loop, mode, ticks in (("pi", SPEED_PI, True), ("pid", SPEED_PID, True), ("lag", SPEED_LAG, False)):
@@ -466,6 +468,22 @@ def test_metric_accumulator_by_hand():
                 "rms_s": math.sqrt((0.01 + 0.49 + 0.04 + 0.09 + 0.16) / 6)}
     for name in METRIC_NAMES:
         assert got[name] == pytest.approx(expected[name], rel=1e-12), name
+
+
+def test_a_run_that_applied_no_torque_has_no_saturated_fraction():
+    """A record of row 0 only (a run stopped before its first sample was applied): the errors are
+    those of that row, the torque metrics have nothing to sum (0), and the share of saturated
+    samples is of zero samples: NaN, not a division by zero (numba raises ZeroDivisionError)."""
+    acc = np.zeros(N_ACC)
+    acc_update(acc, 0.0, 0.1, 0.0, 0.3, 0.4, 1.0, -2.0, 2.0, 1.0, 1.0, 0.2, -0.1, False)
+    out = np.zeros(len(METRIC_NAMES))
+    acc_finalize(acc, out)
+    got = dict(zip(METRIC_NAMES, out))
+    assert got["max_error_m"] == pytest.approx(0.5) and got["rms_error_m"] == pytest.approx(0.5)
+    assert got["max_error_after_transient_m"] == pytest.approx(0.5)
+    assert got["torque_total_variation"] == 0.0 and got["energy_j"] == 0.0 and got["peak_torque_nm"] == 0.0
+    assert math.isnan(got["saturated_fraction"])
+    assert got["max_abs_s"] == pytest.approx(0.2) and got["rms_s"] == pytest.approx(math.sqrt(0.05 / 2))
 
 
 def test_metrics_of_a_pid_have_no_sliding_variable_and_an_empty_window_is_nan():
