@@ -173,6 +173,37 @@ def _plan(cmap: dict, item) -> dict:
             "dependents": sorted(str(f) for f in _dependents(str(m.module_path)))}
 
 
+def _kills(root: Path) -> dict[str, list[tuple[int, str]]]:
+    """{mutated file: [(line, test that killed that mutant)]} over every session under root (each
+    seed's, and any copied there from another tree): the history `_killers_first` orders by."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    out: dict[str, list[tuple[int, str]]] = {}
+    for db_path in sorted(root.glob("seed-*/session.sqlite")):
+        plans_path = db_path.parent / "plans.json"
+        plans = json.loads(plans_path.read_text()) if plans_path.exists() else {}
+        with use_db(db_path, WorkDB.Mode.open) as db:
+            for w, r in db.completed_work_items:
+                if _outcome(r, plans.get(w.job_id)) == "killed":
+                    m = w.mutations[0]
+                    out.setdefault(str(m.module_path), []).append((m.start_pos[0], _killer(r.output)))
+    return out
+
+
+def _killers_first(tests: list[str], module_path: str, line: int, kills: dict) -> list[str]:
+    """The selection with the tests that killed other mutants of the same file moved to the
+    front, the nearest line's first (the history-first order of PIT and Stryker): a mutant is
+    most often killed by what killed its neighbours, and its kernels compile once either way.
+    Only the order changes: the same tests run, so a mutant that survives still runs all of
+    them; under --budget a kill is found before the budget runs out."""
+    chosen = set(tests)
+    front: list[str] = []
+    for _, t in sorted(kills.get(module_path, ()), key=lambda lt: abs(lt[0] - line)):
+        if t in chosen and t not in front:
+            front.append(t)
+    return front + [t for t in tests if t not in set(front)]
+
+
 @functools.lru_cache(maxsize=None)
 def _dependents(module_path: str):
     return covmap.dependents(ROOT / module_path)
@@ -204,9 +235,12 @@ def _execute(session: Path, mdir: Path, retest_survivors: bool = False, where: s
             random.Random(json.loads((session / "meta.json").read_text())["seed"]).shuffle(pending)
             total = len(pending) + sum(1 for _, r in db.completed_work_items if _outcome(r) != "skipped")
             done = total - len(pending)
+        kills = _kills(session.parent)
         for item in pending:
             start = time.monotonic()
             plan = _plan(cmap, item)
+            m = item.mutations[0]
+            plan["tests"] = _killers_first(plan["tests"], str(m.module_path), m.start_pos[0], kills)
             spec = specs / f"{item.job_id}.json"
             spec.write_text(json.dumps({"warm": str(mdir / "warm"), "work": str(session.parent / "work"),
                                         **plan}))
@@ -226,7 +260,8 @@ def _execute(session: Path, mdir: Path, retest_survivors: bool = False, where: s
             times_path.write_text(json.dumps(times))
             plans_path.write_text(json.dumps(plans))
             done += 1
-            m = item.mutations[0]
+            if _outcome(result, plans[item.job_id]) == "killed":
+                kills.setdefault(str(m.module_path), []).append((m.start_pos[0], _killer(result.output)))
             print(f"[{done}/{total}] {_outcome(result, plans[item.job_id]):<11} {took:6.1f} s  {len(plan['tests']):4d} tests  "
                   f"{_where(item)}  {m.operator_name.removeprefix('core/')}  {_diff_lines(result.diff)[:80]}",
                   flush=True)

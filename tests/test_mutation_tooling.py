@@ -132,6 +132,19 @@ def test_select_takes_the_tests_that_run_the_line_cheapest_and_most_direct_first
     assert covmap.select(cmap, path, body) == ["slow", "kernel"]
 
 
+def test_the_killers_of_a_files_other_mutants_run_first_nearest_line_first():
+    """The history-first order: same tests, in a new order; a killer outside the selection (it
+    does not run this line) is not added, a test named twice is run once."""
+    import run  # mutation/run.py
+    sel = ["a", "b", "c", "d", "e"]
+    kills = {"src/ismc/x.py": [(10, "d"), (50, "b"), (12, "zz"), (11, "d"), (90, "a")],
+             "src/ismc/y.py": [(20, "e")]}
+    assert run._killers_first(sel, "src/ismc/x.py", 20, kills) == ["d", "b", "a", "c", "e"]
+    assert run._killers_first(sel, "src/ismc/x.py", 80, kills) == ["a", "b", "d", "c", "e"]
+    assert run._killers_first(sel, "src/ismc/z.py", 20, kills) == sel          # no history: as selected
+    assert sorted(run._killers_first(sel, "src/ismc/y.py", 1, kills)) == sorted(sel)
+
+
 def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
     """The recorder on a real (tiny) test: coverage of a Python line and the dispatcher called."""
     test = tmp_path / "test_tiny.py"
