@@ -187,27 +187,74 @@ def build(session: Path, log=print, tests: tuple[str, ...] = ()) -> Path:
     raw = mdir / "raw"
     shutil.rmtree(mdir, ignore_errors=True)
     raw.mkdir(parents=True)
-    env = dict(os.environ, ISMC_MAP_OUT=str(raw), NUMBA_CACHE_DIR=str(work / "numba"),
-               ISMC_KERNEL_DIR=str(work / "kernels"), NUMBA_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1",
-               PYTHONPATH=os.pathsep.join([str(HERE / "site"), str(HERE), str(SRC)]))
-    env.pop("ISMC_MAP_TEST", None)
     log("mutation: mapping the unmutated suite (coverage per test, compiled calls per test) and "
         "warming the caches: the one cold run of these sources")
     start = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
-                           "-n", os.environ.get("ISMC_MAP_WORKERS", "2"), "-m", "not realtime", *tests],
-                          cwd=ROOT, env=env, capture_output=True, text=True)
+    proc = _record(raw, work, tests)
     took = time.monotonic() - start
     tail = proc.stdout.strip().splitlines()[-1:] or [""]
     log(f"mutation: suite mapped in {took / 60:.1f} min: {tail[0]}")
-    _assemble(raw, mdir, work, took)
+    (mdir / "map.json").write_text(json.dumps(_assemble(raw, mdir, took)))
     shutil.rmtree(mdir / "warm", ignore_errors=True)
     os.replace(work, mdir / "warm")
     shutil.rmtree(raw, ignore_errors=True)
     return mdir
 
 
-def _assemble(raw: Path, mdir: Path, work: Path, took: float) -> None:
+def _record(raw: Path, work: Path, tests, precompile: bool = True) -> subprocess.CompletedProcess:
+    """pytest on `tests` (all of them if empty) under the recorder, caches in `work`; precompile:
+    the session first compiles the standard kernels (warming the caches for every mutant)."""
+    env = dict(os.environ, ISMC_MAP_OUT=str(raw), NUMBA_CACHE_DIR=str(work / "numba"),
+               ISMC_TEST_PRECOMPILE="1" if precompile else "0",
+               ISMC_KERNEL_DIR=str(work / "kernels"), NUMBA_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1",
+               PYTHONPATH=os.pathsep.join([str(HERE / "site"), str(HERE), str(SRC)]))
+    env.pop("ISMC_MAP_TEST", None)
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
+                           "-n", os.environ.get("ISMC_MAP_WORKERS", "2"), "-m", "not realtime", *tests],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
+
+
+def extend(session: Path, tests, log=print) -> Path:
+    """Add `tests` (pytest arguments: the tests written since the map was built) to the map of
+    these sources, without mapping the suite again: they run once under the recorder, with
+    empty throwaway caches (their kernels compile cold: new tests are few), and their lines
+    and calls are merged in. A test already in the map is mapped again (its entries replaced).
+    The map's tests_hash is left as it was: it still says the tests changed since the full map,
+    and `extended` lists what was added."""
+    import tempfile
+
+    mdir = session / f"map-{sources_hash()}"
+    if not (mdir / "map.json").exists():
+        raise SystemExit(f"mutation: no map of these sources in {session}: run without --map-add first")
+    cmap = json.loads((mdir / "map.json").read_text())
+    start = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="ismc-map-add-") as tmp:
+        raw, work = Path(tmp) / "raw", Path(tmp) / "work"
+        raw.mkdir()
+        proc = _record(raw, work, tests, precompile=False)
+        tail = proc.stdout.strip().splitlines()[-1:] or [""]
+        add = _assemble(raw, mdir, time.monotonic() - start)
+    if not add["tests"]:
+        raise SystemExit(f"mutation: --map-add {' '.join(tests)} ran no test: {tail[0]}")
+    new = set(add["tests"])
+    for key in ("compiled", "direct"):      # {file: [tests]}: the re-mapped tests' old entries go
+        for f in set(cmap[key]) | set(add[key]):
+            cmap[key][f] = sorted((set(cmap[key].get(f, ())) - new) | set(add[key].get(f, ())))
+    for f in set(cmap["py_lines"]) | set(add["py_lines"]):
+        old, more = cmap["py_lines"].get(f, {}), add["py_lines"].get(f, {})
+        cmap["py_lines"][f] = {ln: sorted((set(old.get(ln, ())) - new) | set(more.get(ln, ())))
+                               for ln in set(old) | set(more)}
+    cmap["tests"].update(add["tests"])
+    cmap["kernels_used"].update(add["kernels_used"])
+    cmap.setdefault("extended", []).append({"tests": sorted(new), "took_s": round(time.monotonic() - start, 1)})
+    tmp_map = mdir / "map.json.tmp"
+    tmp_map.write_text(json.dumps(cmap))
+    os.replace(tmp_map, mdir / "map.json")     # a run reading the map sees the old one or the new one
+    log(f"mutation: map extended with {len(new)} tests in {time.monotonic() - start:.0f} s: {tail[0]}")
+    return mdir
+
+
+def _assemble(raw: Path, mdir: Path, took: float) -> dict:
     import coverage
 
     tests: dict[str, list] = {}
@@ -250,12 +297,11 @@ def _assemble(raw: Path, mdir: Path, work: Path, took: float) -> None:
             p = Path(filename)
             if p.exists() and PKG in p.resolve().parents:
                 direct.setdefault(rel(p), set()).add(test)
-    out = {"built_s": took, "tests_hash": tests_hash(), "tests": tests, "py_lines": py_lines,
-           "compiled": {k: sorted(v) for k, v in compiled.items()},
-           "direct": {k: sorted(v) for k, v in direct.items()},
-           "kernels_used": {t: sorted({Path(f).name for _, f in calls if Path(f).name.startswith("ismc_kernel_")})
-                            for t, calls in used.items()}}
-    (mdir / "map.json").write_text(json.dumps(out))
+    return {"built_s": took, "tests_hash": tests_hash(), "tests": tests, "py_lines": py_lines,
+            "compiled": {k: sorted(v) for k, v in compiled.items()},
+            "direct": {k: sorted(v) for k, v in direct.items()},
+            "kernels_used": {t: sorted({Path(f).name for _, f in calls if Path(f).name.startswith("ismc_kernel_")})
+                             for t, calls in used.items()}}
 
 
 # ------------------------------------------------------------------------------ selection

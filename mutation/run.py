@@ -344,6 +344,9 @@ def main(argv=None) -> int:
     ap.add_argument("--map-tests", nargs="+", default=(), metavar="PYTEST_ARG",
                     help="map only these tests (pytest arguments) instead of the whole suite: for "
                          "trying the machinery; the selections are then from those tests only")
+    ap.add_argument("--map-add", nargs="+", default=(), metavar="PYTEST_ARG",
+                    help="add these tests (written since the map was built) to the map of these sources, "
+                         "then go on (e.g. with --retest-survivors): no full remap")
     ap.add_argument("--budget", type=float, default=None,
                     help="stop a mutant after this many seconds (reported as unfinished, counted as not "
                          "killed); default: no budget, each mutant runs its whole selection")
@@ -371,13 +374,17 @@ def main(argv=None) -> int:
     results = []
     try:
         mdir = covmap.build(root, log=lambda s: print(s, flush=True), tests=tuple(args.map_tests))
+        if args.map_add:
+            covmap.extend(root, tuple(args.map_add), log=lambda s: print(s, flush=True))
         cmap = json.loads((mdir / "map.json").read_text())
         failed = sorted(t for t, (_, o) in cmap["tests"].items() if o != "passed")
         print(f"mutation: map of {len(cmap['tests'])} tests ({len(failed)} not passing, left out of every "
               f"selection), built in {cmap['built_s'] / 60:.1f} min", flush=True)
         if cmap.get("tests_hash") != covmap.tests_hash():
+            added = sum(len(e["tests"]) for e in cmap.get("extended", ()))
             print("mutation: the tests changed since the map was built: new tests are not selected "
-                  f"(remove {mdir} to map again)", flush=True)
+                  f"unless added with --map-add ({added} added so far), or remove {mdir} to map again",
+                  flush=True)
         for seed, session in zip(seeds, sessions):
             session.mkdir(parents=True, exist_ok=True)
             if not (args.resume or args.retest_survivors):

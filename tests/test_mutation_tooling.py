@@ -174,3 +174,28 @@ def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
     assert any(c.endswith("test_routh") for c in ctx.get(check, ())), "the Routh check was not mapped"
     raise_line = check + 1
     assert not any(ctx.get(raise_line, ())), "a line the test does not run was mapped to it"
+
+
+def test_map_add_merges_new_tests_into_the_map_and_keeps_the_rest(tmp_path):
+    """`--map-add`: a test written after the map runs once under the recorder and joins the
+    selections of the lines it runs; the map's other entries stay; a second add of the same test
+    replaces its entries rather than doubling them."""
+    pid = "src/ismc/control/laws/pid.py"
+    lines = (PKG / "control/laws/pid.py").read_text().splitlines()
+    check = next(i for i, ln in enumerate(lines, 1) if "if self.ki > 0.0" in ln)
+    mdir = tmp_path / f"map-{covmap.sources_hash()}"
+    mdir.mkdir()
+    old = {"built_s": 1.0, "tests_hash": "x", "tests": {"old": [0.5, "passed"]},
+           "py_lines": {pid: {str(check): ["old"], "1": ["old"]}}, "compiled": {pid: ["old"]},
+           "direct": {}, "kernels_used": {"old": []}}
+    (mdir / "map.json").write_text(json.dumps(old))
+    new = "tests/test_mutation_gaps.py::test_the_routh_hurwitz_check_of_the_pid_is_kd_kp_above_ki"
+    for _ in range(2):
+        covmap.extend(tmp_path, (new,), log=lambda s: None)
+    cmap = json.loads((mdir / "map.json").read_text())
+    assert cmap["tests"]["old"] == [0.5, "passed"] and cmap["tests"][new][1] == "passed"
+    assert cmap["py_lines"][pid][str(check)] == sorted(["old", new])
+    assert cmap["py_lines"][pid]["1"] == ["old"]          # a line the new test does not run
+    assert cmap["compiled"][pid] == ["old"]                # the Routh check is Python: no compiled call
+    assert covmap.select(cmap, pid, check)[:2] == sorted(["old", new], key=lambda t: cmap["tests"][t][0])
+    assert [e["tests"] for e in cmap["extended"]] == [[new], [new]] and cmap["tests_hash"] == "x"
