@@ -544,6 +544,12 @@ def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     r = simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.5))
     assert (r.status, r.samples_done) == ("diverged", 1)
     assert simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.95)).status == "ok"
+    # the same 0.9 m in y alone (on the reference's start, shifted): each channel is checked
+    (x0, y0, th0), _ = start_on_reference(FigureEight(), paper_experiment("pid", "ideal").controller.lookahead)
+    r = simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(initial_pose=(x0, y0 + 0.9, th0),
+                                                                    max_error=0.5))
+    assert abs(r.error[0, 0]) < 1e-9 and abs(r.error[0, 1]) == pytest.approx(0.9)
+    assert (r.status, r.samples_done) == ("diverged", 1)
     pose, _ = start_on_reference(FigureEight(), 0.1)
     r = simulate(paper_experiment("pid", "ideal", t_end=10.0).replace(initial_pose=pose, max_speed=0.3))
     assert r.status == "runaway"
