@@ -310,6 +310,23 @@ def test_random_disturbance_draws_cover_their_ranges():
     assert zf.tolist() == zr.tolist() == zl.tolist() == [0.0, 0.0, 0.0]
 
 
+def test_random_disturbance_is_the_documented_multisine_by_hand():
+    """d = A sqrt(2 / K) sum_k cos(2 pi f_k t + phi_k) (the Disturbance docstring), from t = 0,
+    zero before start_time: K = 2, f = (0.25, 0.5) Hz, phi = (0, pi/2), A = 0.03 gives
+    A (cos(pi t / 2) - sin(pi t)), i.e. A, A (sqrt(2)/2 - 1), 0 and -A at t = 0, 0.5, 1, 2 s.
+    The RMS and smoothness test cannot see a wrong argument (cos(2 + pi f t) keeps both)."""
+    from ismc.models.layers.disturbance import disturbance_torque
+
+    a, f, ph = 0.03, np.array([0.25, 0.5]), np.array([0.0, 0.5 * math.pi])
+    for t, want in ((0.0, a), (0.5, a * (0.5 * math.sqrt(2.0) - 1.0)), (1.0, 0.0), (2.0, -a)):
+        assert disturbance_torque(DIST_RANDOM, a, 0.0, 0.1, 0.0, t, 2, f, ph) == pytest.approx(want, abs=1e-15)
+    # start_time gates it; the phases still refer to t = 0 (t = 4 s: cos(2 pi) - sin(4 pi) = 1)
+    assert disturbance_torque(DIST_RANDOM, a, 3.0, 0.1, 0.0, 2.0, 2, f, ph) == 0.0
+    assert disturbance_torque(DIST_RANDOM, a, 3.0, 0.1, 0.0, 4.0, 2, f, ph) == pytest.approx(a, abs=1e-15)
+    # only the first n components count
+    assert disturbance_torque(DIST_RANDOM, a, 0.0, 0.1, 0.0, 2.0, 1, f, ph) == pytest.approx(-a * math.sqrt(2.0), abs=1e-15)
+
+
 def test_reference_durations_and_the_zero_speed_heading_rate():
     assert FigureEight(period=23.0).duration == 46.0
     assert Circle(period=20.0).duration == 40.0
