@@ -557,7 +557,8 @@ def test_noise_is_the_seeded_stream_in_channel_order(noisy_run):
 def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     """max_error: the paper's start is 0.9 m off the eight in x and 0 in y: stopped after the
     first sample. max_speed: on the eight from rest the PID accelerates towards its 0.35 m/s,
-    past 0.3 m/s; the run stops there, and the record from there on is NaN."""
+    past 0.3 m/s; the run stops there, and the record from there on is NaN; a spin in place
+    stops it on the rim speed alone."""
     r = simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.5))
     assert (r.status, r.samples_done) == ("diverged", 1)
     assert simulate(paper_experiment("pid", "ideal", t_end=2.0).replace(max_error=0.95)).status == "ok"
@@ -574,6 +575,13 @@ def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     assert k > 1 and np.all(np.abs(r.velocity[:k, 0]) <= 0.3) and r.velocity[k - 1, 0] > 0.15
     assert np.all(np.abs(0.15 * r.velocity[:k, 1]) < 0.3)    # the linear speed, not the rim's
     assert np.all(np.isnan(r.record[k:]))
+    # the rim speed alone (0.5 D |omega|): a spin in place at 6 rad/s on the torque-limited Koala
+    # is still 0.54 m/s at the rim after one sample, at a linear speed of 0.014 m/s
+    spin = paper_experiment("pid", "koala-lab", t_end=2.0).replace(initial_pose=pose, initial_velocity=(0.0, 6.0))
+    r = simulate(spin.replace(max_speed=1.0))
+    assert r.status == "ok" and abs(r.velocity[1, 0]) < 0.05 and 0.15 * abs(r.velocity[1, 1]) > 0.52
+    r = simulate(spin.replace(max_speed=0.5))
+    assert (r.status, r.samples_done) == ("runaway", 1)
 
 
 # --------------------------------------------------------------------------- (g) safe stops, defaults
