@@ -35,7 +35,7 @@ from ismc.control.laws.ismc import NAMES as ISMC_NAMES
 from ismc.control.laws.pid import PID
 from ismc.control.linearization import sampled_output_velocity, sampled_velocity_setpoint
 from ismc.errors import ParameterError
-from ismc.experiments.scenarios import paper_experiment
+from ismc.experiments.scenarios import SCENARIOS, paper_experiment
 from ismc.models.layers import (DIST_NONE, DIST_RANDOM, DIST_SINE, DIST_STEP, MAX_DELAY_SAMPLES, Actuator,
                                 Disturbance, Friction, Link, Sensors, SpeedInterface, firmware_pid,
                                 pi_torque, voltage_torque)
@@ -582,6 +582,22 @@ def test_a_run_stops_as_diverged_or_runaway_at_the_sample_that_crosses():
     assert r.status == "ok" and abs(r.velocity[1, 0]) < 0.05 and 0.15 * abs(r.velocity[1, 1]) > 0.52
     r = simulate(spin.replace(max_speed=0.5))
     assert (r.status, r.samples_done) == ("runaway", 1)
+
+
+def test_a_symmetric_speed_robot_started_straight_on_a_line_never_turns():
+    """Mirror symmetry of the speed path: koala-speed with equal friction on both sides, started
+    on the line along x at its own speed (0.1 m/s), runs 4 s with y, theta and omega exactly 0. The
+    firmware's first tick with encoders measures the wheels' rim speeds from the state (no count
+    increment yet): a first tick that measured one wheel with another radius would turn it."""
+    ref = Line(velocity_x=0.1, velocity_y=0.0)
+    plant = dataclasses.replace(SCENARIOS["koala-speed"](), friction=Friction(
+        coulomb_right=0.03, coulomb_left=0.03, viscous_right=0.002, viscous_left=0.002))
+    cfg = paper_experiment("pid", "koala-speed", t_end=4.0, reference=ref, plant=plant)
+    pose, vel = start_on_reference(ref, cfg.controller.lookahead)
+    assert pose == (-0.1, 0.0, 0.0) and vel == (0.1, 0.0)
+    r = simulate(cfg.replace(initial_pose=pose, initial_velocity=vel))
+    assert r.status == "ok" and r.velocity[0, 0] == 0.1 and r.velocity[1, 0] < 0.05   # it moves
+    assert np.all(r.velocity[:, 1] == 0.0) and np.all(r.pose[:, 1:] == 0.0)
 
 
 # --------------------------------------------------------------------------- (g) safe stops, defaults
