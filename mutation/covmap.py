@@ -141,7 +141,8 @@ def kernel_files(kernel_path: Path) -> set[Path]:
 def line_kinds(path: Path) -> dict[int, str]:
     """For each line of a source file: 'compiled' (inside a function numba compiles; every line
     of a kernel template), 'python' (inside a plain function or method) or 'module' (top level,
-    a top-level class's own body included: a dataclass's field defaults run at import)."""
+    a top-level class's own body and a plain function's or method's header included: a
+    dataclass's field defaults and a def's defaults and annotations run at import)."""
     tree = ast.parse(Path(path).read_bytes())
     n = len(Path(path).read_text().splitlines())
     kinds = {i: "module" for i in range(1, n + 1)}
@@ -166,6 +167,15 @@ def line_kinds(path: Path) -> dict[int, str]:
                     continue
                 kind = "compiled" if compiled else "python"
                 mark(node, kind)
+                if not compiled:
+                    # the header (decorators, the signature's defaults and annotations) runs when
+                    # the def runs, with the enclosing code: at import for a top-level function or
+                    # method (the full run's si_gains `*` -> `+`, a syntax error, got 0 tests)
+                    sig = [n for n in ast.walk(node.args) if hasattr(n, "end_lineno")] + (
+                        [node.returns] if node.returns else [])
+                    for i in range(min([node.lineno] + [d.lineno for d in node.decorator_list]),
+                                   max([node.lineno] + [n.end_lineno for n in sig]) + 1):
+                        kinds[i] = inside
                 visit(node.body, kind)
 
     visit(tree.body, "module")

@@ -148,7 +148,8 @@ def _outcome(result, plan=None) -> str:
 
     if result.worker_outcome == WorkerOutcome.SKIPPED:
         return "skipped"
-    if result.worker_outcome != WorkerOutcome.NORMAL or result.test_outcome == TestOutcome.INCOMPETENT:
+    if (result.worker_outcome != WorkerOutcome.NORMAL or result.test_outcome == TestOutcome.INCOMPETENT
+            or "mutation-check: incompetent" in (result.output or "")):
         return "incompetent"
     if result.test_outcome == TestOutcome.SURVIVED:
         return "survived"
@@ -243,11 +244,10 @@ def _execute(session: Path, mdir: Path, retest_survivors: bool = False, where: s
             plan["tests"] = _killers_first(plan["tests"], str(m.module_path), m.start_pos[0], kills)
             spec = specs / f"{item.job_id}.json"
             spec.write_text(json.dumps({"warm": str(mdir / "warm"), "work": str(session.parent / "work"),
-                                        **plan}))
-            if plan["tests"]:
-                cmd = f"{sys.executable} {ROOT / 'mutation' / 'test_command.py'} {spec}"
-            else:   # no test runs this line: a survivor, without running anything
-                cmd = f"{sys.executable} -c \"print('no test runs this line')\""
+                                        "module": str(m.module_path), **plan}))
+            # with no test for its line, the command only checks that the mutant parses: a
+            # survivor, without running anything
+            cmd = f"{sys.executable} {ROOT / 'mutation' / 'test_command.py'} {spec}"
             natural = TIMEOUT_FACTOR * plan["expected_s"] + MIN_TIMEOUT_S
             timeout = min(natural, budget) if budget else natural
             result = mutate_and_test(item.mutations, cmd, timeout)

@@ -4,7 +4,8 @@
 
 SPEC (written by `mutation/run.py` for each mutant) names the mutated file, its dependents (the
 ismc files whose import closure holds it), the warm cache directory and the tests to run, in
-order (`mutation/covmap.select`). Exit status 0 means the mutant survived.
+order (`mutation/covmap.select`). Exit status 0 means the mutant survived. A mutated file that
+does not parse is reported incompetent (`mutation-check: incompetent`, status 1) before any test.
 
 The caches. Each mutant starts from a copy (hard links) of the warm caches the unmutated map
 run left behind, at the same fixed paths (numba keys its cache directories on the source
@@ -93,8 +94,25 @@ def rebuilt(warm: Path, work: Path, dependents) -> bool:
     return any(n.startswith("ismc_kernel_") and n.endswith(".py") for n in new)
 
 
+def parses(module: Path) -> str:
+    """'' if the (mutated) file is Python, else why not: cosmic-ray's operators work on parso's
+    tokens and can write a file that does not parse (a keyword-only marker `*` made `+`)."""
+    try:
+        compile(Path(module).read_bytes(), str(module), "exec", dont_inherit=True)
+    except SyntaxError as err:
+        return f"{err.msg}, line {err.lineno}"
+    return ""
+
+
 def main(argv: list[str]) -> int:
     spec = json.loads(Path(argv[0]).read_text())
+    why = parses(ROOT / spec["module"]) if spec.get("module") else ""
+    if why:   # not a mutant of the program: reported incompetent, in neither count
+        print(f"mutation-check: incompetent: the mutant does not parse ({why})", flush=True)
+        return 1
+    if not spec["tests"]:
+        print("no test runs this line", flush=True)
+        return 0
     warm, work = Path(spec["warm"]), Path(spec["work"])
     prepare(warm, work, spec["dependents"])
     args = Path(argv[0]).with_suffix(".args")

@@ -79,6 +79,16 @@ def test_line_kinds_tell_compiled_from_python_lines():
     method = next(i for i, ln in enumerate(sensors, 1) if ln.strip().startswith("def noisy"))
     skinds = covmap.line_kinds(PKG / "models/layers/sensors.py")
     assert skinds[default] == "module" and skinds[method + 1] == "python"
+    # a def's header runs with the code around it (at import for a top-level function or a
+    # method): its defaults and annotations are module-level lines, its body is not
+    metrics = (PKG / "simulation/metrics.py").read_text().splitlines()
+    header = next(i for i, ln in enumerate(metrics, 1) if ln.startswith("def compute_metrics("))
+    mkinds = covmap.line_kinds(PKG / "simulation/metrics.py")
+    assert mkinds[header] == "module" and mkinds[header + 1] == "python"
+    si = (PKG / "models/layers/speed_interface.py").read_text().splitlines()
+    method = next(i for i, ln in enumerate(si, 1) if ln.strip().startswith("def si_gains("))
+    sikinds = covmap.line_kinds(PKG / "models/layers/speed_interface.py")
+    assert sikinds[method] == "module" and sikinds[method + 1] == "python"
     # every line of a kernel template is compiled into the kernels
     loop = covmap.line_kinds(PKG / "simulation/kernel/loop.py")
     fold = next(i for i, ln in enumerate((PKG / "simulation/kernel/loop.py").read_text().splitlines(), 1)
@@ -199,3 +209,32 @@ def test_map_add_merges_new_tests_into_the_map_and_keeps_the_rest(tmp_path):
     assert cmap["compiled"][pid] == ["old"]                # the Routh check is Python: no compiled call
     assert covmap.select(cmap, pid, check)[:2] == sorted(["old", new], key=lambda t: cmap["tests"][t][0])
     assert [e["tests"] for e in cmap["extended"]] == [[new], [new]] and cmap["tests_hash"] == "x"
+
+
+def test_a_mutant_that_does_not_parse_is_incompetent_and_runs_no_test(tmp_path, capsys):
+    """cosmic-ray can write a file that is not Python (the keyword-only `*` of a signature as
+    `+`): the command says so and fails without running a test, and the run counts the mutant
+    incompetent (in neither the killed nor the survived count), not killed."""
+    bad, good = tmp_path / "bad.py", tmp_path / "good.py"
+    bad.write_text("def f(self, +, a: float) -> float:\n    return a\n")
+    good.write_text("def f(self, *, a: float) -> float:\n    return a\n")
+    spec, outputs = tmp_path / "spec.json", {}
+    for module, rc, said in ((bad, 1, "mutation-check: incompetent: the mutant does not parse"),
+                             (good, 0, "no test runs this line")):
+        spec.write_text(json.dumps({"warm": str(tmp_path / "warm"), "work": str(tmp_path / "work"),
+                                    "module": str(module), "dependents": [], "tests": []}))
+        assert test_command.main([str(spec)]) == rc
+        out = capsys.readouterr().out
+        assert said in out
+        outputs[rc] = out
+    assert not (tmp_path / "work").exists()    # nothing prepared, nothing run
+    wi = pytest.importorskip("cosmic_ray.work_item")   # the `mutation` extra: run.py's classification
+    import run  # mutation/run.py
+
+    def outcome(out, test_outcome):
+        return run._outcome(wi.WorkResult(worker_outcome=wi.WorkerOutcome.NORMAL, output=out,
+                                          test_outcome=test_outcome))
+
+    assert outcome(outputs[1], wi.TestOutcome.KILLED) == "incompetent"
+    assert outcome(outputs[0], wi.TestOutcome.SURVIVED) == "survived"
+    assert outcome("FAILED tests/test_x.py::test_y - assert 1 == 2", wi.TestOutcome.KILLED) == "killed"
