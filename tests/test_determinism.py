@@ -18,6 +18,7 @@ import pytest
 from ismc.control.registry import commands, law_names
 from ismc.experiments.scenarios import SCENARIOS, paper_experiment
 from ismc.models.layers import Disturbance, Link, Sensors, SpeedInterface, quantize_speed
+from ismc.references.trajectories import Circle, Line
 from ismc.simulation.config import SimulationConfig
 from ismc.simulation.simulate import simulate
 from ismc.simulation.step import StepController
@@ -181,6 +182,23 @@ def test_step_api_detects_a_changed_measurement():
         cmd, state, _ = step.update(t, meas, state)
         differs |= not np.array_equal(cmd, r.command[k])
     assert differs
+
+
+@pytest.mark.parametrize("reference", [Circle(radius=0.4, period=20.0), Line(velocity_x=0.1, velocity_y=0.05)],
+                         ids=["circle", "line"])
+def test_step_api_follows_every_reference_kind_bit_for_bit(reference):
+    """The replay above on the other analytic references (every CONFIGS run is the eight): the
+    step API evaluates the reference kind stored in the packed vector (slot N_REF - 1), as the
+    loop does; reading any other slot (past the end of an analytic reference's 7) gives other
+    commands."""
+    cfg = paper_experiment("pid", "ideal", t_end=4.0, reference=reference)
+    r = simulate(cfg)
+    step = StepController(cfg.controller, cfg.reference, ts=cfg.ts)
+    state = step.init(r.t[0], r.measurement[0])
+    commands = np.empty_like(r.command)
+    for k, t in enumerate(r.t):
+        commands[k], state, _ = step.update(t, r.measurement[k], state)
+    assert r.status == "ok" and _same_bits(commands, r.command)
 
 
 def test_the_record_is_read_only():
