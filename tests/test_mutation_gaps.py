@@ -339,6 +339,15 @@ def test_reference_durations_and_the_zero_speed_heading_rate():
     assert Line(velocity_x=0.1, velocity_y=0.0).velocity_x == 0.1
 
 
+def test_a_wheel_at_exactly_the_speed_limit_is_feasible():
+    """robot.max_speed is the top speed a wheel may reach: a line at 0.25 m/s (both rims at
+    exactly 0.25, binary-exact) fits a robot of max_speed 0.25, not one of the float below."""
+    line = Line(velocity_x=0.25, velocity_y=0.0)
+    at = line.feasibility(RobotParams(max_speed=0.25))
+    assert at["peak_wheel_speed_m_s"] == 0.25 and at["speed_ok"]
+    assert not line.feasibility(RobotParams(max_speed=math.nextafter(0.25, 0.0)))["speed_ok"]
+
+
 def test_feasibility_of_a_circle_by_hand():
     """Circle r = 1 m, T = 20 s on the Koala (D = 0.30 m), L = 0: v = 2 pi / 20 = 0.314 m/s and
     omega = 0.314 rad/s, wheel rim speeds v +- (D / 2) omega = 0.361 and 0.267 m/s, constant
