@@ -609,6 +609,27 @@ def test_a_symmetric_speed_robot_started_straight_on_a_line_never_turns():
     assert np.all(r.velocity[:, 1] == 0.0) and np.all(r.pose[:, 1:] == 0.0)
 
 
+def test_a_lag_free_speed_robot_records_the_torque_that_moved_it():
+    """The nominal Koala behind an on-board PI that runs once per sample (loop_period = Ts) and
+    no actuator lag: each row's wheel torques act over [t_k, t_k+1), so, with no friction,
+    v_k+1 - v_k = Ts (tau_r / R_r + tau_l / R_l) / m and omega likewise with (D / 2) / I (RK4 is
+    exact for a constant force). The last row has no tick after it: it reports the last tick's
+    torques, never the speed set-points (m/s) in the torque slots."""
+    base = paper_experiment("pid", "koala-speed", t_end=6.0)
+    robot = RobotParams()
+    plant = Plant(robot=robot, actuator=Actuator(torque_limit=0.3), speed_interface=SpeedInterface(
+        enabled=True, loop="pi", loop_period=base.ts, unit=0.0045, max_units=127))
+    r = simulate(base.replace(plant=plant))
+    assert r.status == "ok"
+    tau = r.record[:, [LAYOUT.R_STATE + LAYOUT.X_TAU_R, LAYOUT.R_STATE + LAYOUT.X_TAU_L]]
+    fr, fl = tau[:-1, 0] / robot.wheel_radius_right, tau[:-1, 1] / robot.wheel_radius_left
+    np.testing.assert_allclose(np.diff(r.velocity[:, 0]), base.ts * (fr + fl) / robot.mass, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(np.diff(r.velocity[:, 1]), base.ts * 0.5 * robot.axle_length * (fr - fl) / robot.inertia,
+                               rtol=0, atol=1e-14)
+    assert np.max(np.abs(tau)) == 0.3                 # the PI reaches the driver's limit: a real test
+    np.testing.assert_array_equal(tau[-1], tau[-2])   # held from the last tick
+
+
 # --------------------------------------------------------------------------- (g) safe stops, defaults
 
 def test_an_implausible_measurement_stops_the_run_as_a_safe_stop():
