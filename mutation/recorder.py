@@ -13,6 +13,9 @@ for the tests that run the CLI or a worker in a subprocess). It records, per tes
   files that file imports). coverage.py cannot see inside compiled code, so this is how a line
   of an @njit function or of a kernel template is mapped to the tests that run it;
 - its duration (setup + call + teardown) and whether it passed.
+A fixture of module or session scope is set up once, for the first test that asks for it: the
+numba functions its setup calls are given to every test that uses it. (Python lines are not:
+coverage.py files them under the first test's context only, a limit of the map.)
 
 Everything goes to $ISMC_MAP_OUT: coverage data files `.coverage.*` and `used.*.json`.
 """
@@ -26,9 +29,16 @@ import time
 import uuid
 from pathlib import Path
 
+import pytest
+
 _SRC = str(Path(__file__).resolve().parent.parent / "src" / "ismc")
 _USED: dict[str, set] = {}          # test id -> {(module, file)}
 _CONTEXT = [os.environ.get("ISMC_MAP_TEST", "")]
+# A fixture of module or session scope runs once, in the setup of the first test that asks for
+# it: what it calls is recorded under that fixture too and given to every test that uses it (a
+# test of a shared simulated run calls no kernel itself, yet its result is the kernel's)
+_FIXTURES: list = []                # the shared fixtures being set up now
+_SHARED: dict = {}                  # fixture id -> {(module, file)}
 _COV = []
 
 
@@ -42,7 +52,10 @@ def _patch_dispatcher(module) -> None:
         ctx = _CONTEXT[0]
         if ctx:
             f = self.py_func
-            _USED.setdefault(ctx, set()).add((f.__module__, f.__code__.co_filename))
+            callee = (f.__module__, f.__code__.co_filename)
+            _USED.setdefault(ctx, set()).add(callee)
+            for fx in _FIXTURES:
+                _SHARED.setdefault(fx, set()).add(callee)
         return base_call(self, *args, **kws)
 
     module.Dispatcher.__call__ = __call__
@@ -116,6 +129,30 @@ def pytest_runtest_setup(item):
     os.environ["ISMC_MAP_TEST"] = item.nodeid   # for the test's child processes
     if _COV:
         _COV[0].switch_context(item.nodeid)
+
+
+def _fixture_id(fixturedef) -> str:
+    return f"{fixturedef.baseid}::{fixturedef.argname}"
+
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    shared = fixturedef.scope != "function"
+    if shared:
+        _FIXTURES.append(_fixture_id(fixturedef))
+    try:
+        yield
+    finally:
+        if shared:
+            _FIXTURES.remove(_fixture_id(fixturedef))
+
+
+def pytest_runtest_teardown(item):
+    for defs in getattr(item, "_fixtureinfo").name2fixturedefs.values():
+        for fd in defs:
+            if fd.scope != "function" and _fixture_id(fd) in _SHARED:
+                _USED.setdefault(item.nodeid, set()).update(_SHARED[_fixture_id(fd)])
 
 
 def pytest_runtest_logreport(report):

@@ -186,6 +186,38 @@ def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
     assert not any(ctx.get(raise_line, ())), "a line the test does not run was mapped to it"
 
 
+def test_a_shared_fixtures_compiled_calls_go_to_every_test_that_uses_it(tmp_path):
+    """A module-scoped fixture runs once, in the first test's setup: the compiled function it
+    calls is recorded for both tests that use it, and not for a test that does not (the full
+    run's noise tests share one simulated run and were in no kernel's selection)."""
+    test = tmp_path / "test_shared.py"
+    test.write_text(
+        "import numpy as np\nimport pytest\n"
+        "from ismc.control.controller import Controller\nfrom ismc.control.laws import pid\n"
+        "from ismc.simulation.packing import controller_record\n\n"
+        "@pytest.fixture(scope='module')\ndef shared():\n"
+        "    return pid.init(controller_record(Controller(), 0.05)[()], 0.0, np.zeros(5), np.zeros(6))\n\n"
+        "def test_first(shared):\n    assert tuple(shared) == (0.0, 0.0)\n\n"
+        "def test_second(shared):\n    assert tuple(shared) == (0.0, 0.0)\n\n"
+        "def test_alone():\n    assert True\n")
+    out = tmp_path / "raw"
+    env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
+               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
+                           "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-2000:]
+    used = {}
+    for f in out.glob("used.*.json"):
+        used.update(json.loads(f.read_text()))
+    pid_file = str((PKG / "control/laws/pid.py").resolve())
+    calls = {t.rsplit("::", 1)[1]: {Path(f).resolve().as_posix() for _, f in v} for t, v in used.items()}
+    assert pid_file in calls["test_first"] and pid_file in calls["test_second"], calls
+    assert "test_alone" not in calls
+
+
 def test_map_add_merges_new_tests_into_the_map_and_keeps_the_rest(tmp_path):
     """`--map-add`: a test written after the map runs once under the recorder and joins the
     selections of the lines it runs; the map's other entries stay; a second add of the same test
