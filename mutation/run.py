@@ -191,6 +191,11 @@ def _kills(root: Path) -> dict[str, list[tuple[int, str]]]:
     return out
 
 
+def _added_first(tests: list[str], added: set[str]) -> list[str]:
+    """The selection with the tests in `added` moved to the front, each group in its order."""
+    return [t for t in tests if t in added] + [t for t in tests if t not in added]
+
+
 def _killers_first(tests: list[str], module_path: str, line: int, kills: dict) -> list[str]:
     """The selection with the tests that killed other mutants of the same file moved to the
     front, the nearest line's first (the history-first order of PIT and Stryker): a mutant is
@@ -237,11 +242,15 @@ def _execute(session: Path, mdir: Path, retest_survivors: bool = False, where: s
             total = len(pending) + sum(1 for _, r in db.completed_work_items if _outcome(r) != "skipped")
             done = total - len(pending)
         kills = _kills(session.parent)
+        # a retest runs the tests added to the map since the run (--map-add) first: they are the
+        # ones written for the survivors
+        added = {t for e in cmap.get("extended", ()) for t in e["tests"]} if retest_survivors else set()
         for item in pending:
             start = time.monotonic()
             plan = _plan(cmap, item)
             m = item.mutations[0]
-            plan["tests"] = _killers_first(plan["tests"], str(m.module_path), m.start_pos[0], kills)
+            plan["tests"] = _added_first(_killers_first(plan["tests"], str(m.module_path), m.start_pos[0], kills),
+                                         added)
             spec = specs / f"{item.job_id}.json"
             spec.write_text(json.dumps({"warm": str(mdir / "warm"), "work": str(session.parent / "work"),
                                         "module": str(m.module_path), **plan}))

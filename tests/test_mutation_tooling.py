@@ -151,6 +151,8 @@ def test_the_killers_of_a_files_other_mutants_run_first_nearest_line_first():
              "src/ismc/y.py": [(20, "e")]}
     assert run._killers_first(sel, "src/ismc/x.py", 20, kills) == ["d", "b", "a", "c", "e"]
     assert run._killers_first(sel, "src/ismc/x.py", 80, kills) == ["a", "b", "d", "c", "e"]
+    # a retest runs the tests added with --map-add first (written for the survivors), then the rest
+    assert run._added_first(["d", "b", "a", "c", "e"], {"e", "a"}) == ["a", "e", "d", "b", "c"]
     assert run._killers_first(sel, "src/ismc/z.py", 20, kills) == sel          # no history: as selected
     assert sorted(run._killers_first(sel, "src/ismc/y.py", 1, kills)) == sorted(sel)
 
