@@ -30,6 +30,7 @@ nav:
       - Hardware: hardware.md
       - Benchmarks: benchmarks.md
       - Testing: testing.md
+      - Mutation results: mutation-results.md
       - Controllers compared: controllers.md
       - Bad inputs and how they end: errors.md
   - Command line: cli.md
