@@ -157,20 +157,26 @@ def test_the_killers_of_a_files_other_mutants_run_first_nearest_line_first():
     assert sorted(run._killers_first(sel, "src/ismc/y.py", 1, kills)) == sorted(sel)
 
 
+def _record(tmp_path: Path, test: Path) -> Path:
+    """Run one test file under the recorder (as the map's run does); returns its output folder."""
+    import subprocess
+
+    out = tmp_path / "raw"
+    env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
+               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
+                           "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-2000:]
+    return out
+
+
 def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
     """The recorder on a real (tiny) test: coverage of a Python line and the dispatcher called."""
     test = tmp_path / "test_tiny.py"
     test.write_text("from ismc.control.laws.pid import PID\n\n"
                     "def test_routh():\n    PID(kp=2.0, ki=3.0, kd=2.0)\n")
-    out = tmp_path / "raw"
-    env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
-               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
-    import subprocess
-
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
-                           "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout[-2000:]
+    out = _record(tmp_path, test)
     tests = {}
     for f in out.glob("tests.*.json"):
         tests.update(json.loads(f.read_text()))
@@ -202,15 +208,7 @@ def test_a_shared_fixtures_compiled_calls_go_to_every_test_that_uses_it(tmp_path
         "def test_first(shared):\n    assert tuple(shared) == (0.0, 0.0)\n\n"
         "def test_second(shared):\n    assert tuple(shared) == (0.0, 0.0)\n\n"
         "def test_alone():\n    assert True\n")
-    out = tmp_path / "raw"
-    env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
-               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
-    import subprocess
-
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
-                           "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout[-2000:]
+    out = _record(tmp_path, test)
     used = {}
     for f in out.glob("used.*.json"):
         used.update(json.loads(f.read_text()))
