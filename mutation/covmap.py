@@ -43,12 +43,13 @@ if sys.path[:1] != [str(SRC)]:
 _COMPILING = re.compile(r"\b(njit|jit|jitable|register_jitable|overload|overload_method|generated_jit|vectorize)\b")
 
 
-def sources_hash(bases=(PKG,)) -> str:
-    """Hash of every .py file under `bases` (default src/ismc: the warm caches and the map are
-    those of one state of the package; `tests_hash` says whether the tests changed since)."""
+def sources_hash(bases=(PKG, ROOT / "mutation" / "recorder.py", ROOT / "mutation" / "site")) -> str:
+    """Hash of every .py file under `bases` (default src/ismc and the recorder: the warm caches
+    and the map are those of one state of the package, recorded by one state of the recorder;
+    `tests_hash` says whether the tests changed since)."""
     h = hashlib.sha256()
     for base in bases:
-        for f in sorted(base.rglob("*.py")):
+        for f in (sorted(base.rglob("*.py")) if base.is_dir() else [base]):
             h.update(str(f.relative_to(ROOT)).encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]

@@ -163,7 +163,7 @@ def _record(tmp_path: Path, test: Path) -> Path:
 
     out = tmp_path / "raw"
     env = dict(os.environ, ISMC_MAP_OUT=str(out), ISMC_TEST_PRECOMPILE="0",
-               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation"), str(ROOT / "src")]))
+               PYTHONPATH=os.pathsep.join([str(ROOT / "mutation" / "site"), str(ROOT / "mutation"), str(ROOT / "src")]))
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "recorder", "-p", "no:cacheprovider",
                            "--rootdir", str(tmp_path), str(test)], cwd=tmp_path, env=env,
                           capture_output=True, text=True)
@@ -192,6 +192,26 @@ def test_the_map_run_records_python_lines_and_compiled_calls(tmp_path):
     assert any(c.endswith("test_routh") for c in ctx.get(check, ())), "the Routh check was not mapped"
     raise_line = check + 1
     assert not any(ctx.get(raise_line, ())), "a line the test does not run was mapped to it"
+
+
+def test_a_tests_child_process_is_recorded_under_the_tests_id(tmp_path):
+    """mutation/site/sitecustomize.py: a Python child of a mapped test (as the CLI tests run
+    `ismc` in a subprocess) records the lines it runs under that test's id, and only there."""
+    test = tmp_path / "test_child.py"
+    test.write_text("import subprocess, sys\n\n"
+                    "def test_in_a_child():\n"
+                    "    subprocess.run([sys.executable, '-c', 'from ismc.control.laws.pid import PID; "
+                    "PID(kp=2.0, ki=3.0, kd=2.0)'], check=True)\n\n"
+                    "def test_not_there():\n    assert True\n")
+    out = _record(tmp_path, test)
+    coverage = pytest.importorskip("coverage")
+    cov = coverage.Coverage(data_file=str(out / ".coverage"), config_file=False)
+    cov.combine([str(out)], keep=True)
+    pid = str((PKG / "control/laws/pid.py").resolve())
+    check = next(i for i, ln in enumerate(Path(pid).read_text().splitlines(), 1) if "if self.ki > 0.0" in ln)
+    ctx = cov.get_data().contexts_by_lineno(pid).get(check, ())
+    assert any(c.endswith("test_in_a_child") for c in ctx), ctx
+    assert not any(c.endswith("test_not_there") for c in ctx)
 
 
 def test_a_shared_fixtures_compiled_calls_go_to_every_test_that_uses_it(tmp_path):
