@@ -150,9 +150,11 @@ def line_kinds(path: Path) -> dict[int, str]:
     template = Path(path).resolve().parent == (PKG / "simulation" / "kernel") and Path(path).stem in (
         "plant", "integrator", "sensors", "controller", "loop")
 
+    def first(node):   # a def's or class's first line: its first decorator's
+        return min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
+
     def mark(node, kind):
-        start = min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
-        for i in range(start, node.end_lineno + 1):
+        for i in range(first(node), node.end_lineno + 1):
             kinds[i] = kind
 
     def visit(body, inside):
@@ -174,8 +176,7 @@ def line_kinds(path: Path) -> dict[int, str]:
                     # method (the full run's si_gains `*` -> `+`, a syntax error, got 0 tests)
                     sig = [n for n in ast.walk(node.args) if hasattr(n, "end_lineno")] + (
                         [node.returns] if node.returns else [])
-                    for i in range(min([node.lineno] + [d.lineno for d in node.decorator_list]),
-                                   max([node.lineno] + [n.end_lineno for n in sig]) + 1):
+                    for i in range(first(node), max([node.lineno] + [n.end_lineno for n in sig]) + 1):
                         kinds[i] = inside
                 visit(node.body, kind)
 

@@ -135,24 +135,25 @@ def _fixture_id(fixturedef) -> str:
     return f"{fixturedef.baseid}::{fixturedef.argname}"
 
 
-
 @pytest.hookimpl(hookwrapper=True)
 def pytest_fixture_setup(fixturedef, request):
-    shared = fixturedef.scope != "function"
-    if shared:
-        _FIXTURES.append(_fixture_id(fixturedef))
+    if fixturedef.scope == "function":
+        yield
+        return
+    fx = _fixture_id(fixturedef)
+    _FIXTURES.append(fx)
     try:
         yield
     finally:
-        if shared:
-            _FIXTURES.remove(_fixture_id(fixturedef))
+        _FIXTURES.remove(fx)
 
 
 def pytest_runtest_teardown(item):
-    for defs in getattr(item, "_fixtureinfo").name2fixturedefs.values():
+    for defs in item._fixtureinfo.name2fixturedefs.values():
         for fd in defs:
-            if fd.scope != "function" and _fixture_id(fd) in _SHARED:
-                _USED.setdefault(item.nodeid, set()).update(_SHARED[_fixture_id(fd)])
+            calls = _SHARED.get(_fixture_id(fd)) if fd.scope != "function" else None
+            if calls:
+                _USED.setdefault(item.nodeid, set()).update(calls)
 
 
 def pytest_runtest_logreport(report):

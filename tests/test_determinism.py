@@ -141,15 +141,9 @@ def test_the_seed_changes_a_noisy_run_and_nothing_else(scenario, name):
     assert _same_bits(c.record, d.record)
 
 
-@pytest.mark.parametrize("key", list(CONFIGS))
-def test_step_api_reproduces_the_compiled_loop_bit_for_bit(key):
-    """Feed the record's measurement column (what the controller saw, after encoders, noise and
-    delay) to StepController.update at each t_k: the command must equal the record's, bit for bit
-    (for the speed interface, after the robot's quantization to command units), and so must the
-    sliding variable and the saturation flag."""
-    cfg = CONFIGS[key]
-    r = simulate(cfg)
-    assert r.status == "ok"
+def _replay(cfg, r):
+    """StepController.update fed the record's measurement column at each t_k: its commands (for
+    the speed interface, after the robot's quantization to command units), s and saturation flags."""
     step = StepController(cfg.controller, cfg.reference, ts=cfg.ts)
     state = step.init(r.t[0], r.measurement[0])
     si = cfg.plant.speed_interface
@@ -163,6 +157,19 @@ def test_step_api_reproduces_the_compiled_loop_bit_for_bit(key):
         commands[k] = cmd
         sliding[k] = info["s"]
         saturated[k] = info["saturated"]
+    return commands, sliding, saturated
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_step_api_reproduces_the_compiled_loop_bit_for_bit(key):
+    """Feed the record's measurement column (what the controller saw, after encoders, noise and
+    delay) to StepController.update at each t_k: the command must equal the record's, bit for bit
+    (for the speed interface, after the robot's quantization to command units), and so must the
+    sliding variable and the saturation flag."""
+    cfg = CONFIGS[key]
+    r = simulate(cfg)
+    assert r.status == "ok"
+    commands, sliding, saturated = _replay(cfg, r)
     assert _same_bits(commands, r.command)
     assert _same_bits(sliding, r.sliding)
     np.testing.assert_array_equal(saturated, r.saturated)
@@ -193,12 +200,7 @@ def test_step_api_follows_every_reference_kind_bit_for_bit(reference):
     commands."""
     cfg = paper_experiment("pid", "ideal", t_end=4.0, reference=reference)
     r = simulate(cfg)
-    step = StepController(cfg.controller, cfg.reference, ts=cfg.ts)
-    state = step.init(r.t[0], r.measurement[0])
-    commands = np.empty_like(r.command)
-    for k, t in enumerate(r.t):
-        commands[k], state, _ = step.update(t, r.measurement[k], state)
-    assert r.status == "ok" and _same_bits(commands, r.command)
+    assert r.status == "ok" and _same_bits(_replay(cfg, r)[0], r.command)
 
 
 def test_the_record_is_read_only():

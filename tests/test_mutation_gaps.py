@@ -41,7 +41,7 @@ from ismc.models.layers import (DIST_NONE, DIST_RANDOM, DIST_SINE, DIST_STEP, MA
                                 pi_torque, voltage_torque)
 from ismc.models.layers.speed_interface import SPEED_LAG, SPEED_OFF, SPEED_PI, SPEED_PID
 from ismc.models.plant import Plant
-from ismc.models.robot import RobotParams
+from ismc.models.robot import RobotParams, force_moment
 from ismc.references.trajectories import CIRCLE, Circle, FigureEight, Line, evaluate_reference
 from ismc.simulation import layout as LAYOUT
 from ismc.simulation.config import SimulationConfig, start_on_reference
@@ -622,10 +622,10 @@ def test_a_lag_free_speed_robot_records_the_torque_that_moved_it():
     r = simulate(base.replace(plant=plant))
     assert r.status == "ok"
     tau = r.record[:, [LAYOUT.R_STATE + LAYOUT.X_TAU_R, LAYOUT.R_STATE + LAYOUT.X_TAU_L]]
-    fr, fl = tau[:-1, 0] / robot.wheel_radius_right, tau[:-1, 1] / robot.wheel_radius_left
-    np.testing.assert_allclose(np.diff(r.velocity[:, 0]), base.ts * (fr + fl) / robot.mass, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(np.diff(r.velocity[:, 1]), base.ts * 0.5 * robot.axle_length * (fr - fl) / robot.inertia,
-                               rtol=0, atol=1e-14)
+    force, moment = force_moment(tau[:-1, 0], tau[:-1, 1], robot.wheel_radius_right, robot.wheel_radius_left,
+                                 robot.axle_length)
+    np.testing.assert_allclose(np.diff(r.velocity[:, 0]), base.ts * force / robot.mass, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(np.diff(r.velocity[:, 1]), base.ts * moment / robot.inertia, rtol=0, atol=1e-14)
     assert np.max(np.abs(tau)) == 0.3                 # the PI reaches the driver's limit: a real test
     np.testing.assert_array_equal(tau[-1], tau[-2])   # held from the last tick
 
