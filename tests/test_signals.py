@@ -71,3 +71,52 @@ def test_ctrl_c_during_compare_is_one_line_and_leaves_no_json_without_its_page(t
     proc.send_signal(signal.SIGINT)
     ends_in_one_line(proc, signal.SIGINT, 130)
     assert not (out / "compare.json").exists() or (out / "compare.html").exists()
+
+
+
+# The child runs `main` with its handlers in place and the signal raised from a place that cannot
+# pass an exception on: inside llvmlite's ctypes callback (numba's object-cache hook, called by
+# every compile), or inside a weakref callback (the import system's module locks use them). Both
+# happened to signals at random moments: the handler raised there, Python printed "Exception
+# ignored ..." and the command went on to exit 0, as if no signal had come.
+UNRAISABLE = """\
+import signal, sys, weakref
+import numba
+from numba.core import codegen
+from ismc import cli
+
+sig = getattr(signal, sys.argv[1])
+hook = codegen.JITCodeLibrary._object_compiled_hook.__func__
+
+def signalling_hook(cls, ll_module, buf):
+    signal.raise_signal(sig)  # its handler runs here, inside the ctypes callback
+    return hook(cls, ll_module, buf)
+
+class Thing:
+    pass
+
+def signal_in(where):
+    if where == "ctypes":
+        codegen.JITCodeLibrary._object_compiled_hook = classmethod(signalling_hook)
+        numba.njit(lambda x: x + 1)(1)
+    else:
+        thing = Thing()
+        ref = weakref.ref(thing, lambda _: signal.raise_signal(sig))
+        del thing  # the callback runs here
+    print("went on", flush=True)
+    return 0
+
+cli._dispatch = lambda argv: signal_in(sys.argv[2])
+sys.exit(cli.main(["simulate"]))
+"""
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("where", ["ctypes", "weakref"])
+def test_a_signal_inside_a_callback_ends_the_command_once_out_of_it(where, sig, code):
+    proc = subprocess.run([sys.executable, "-c", UNRAISABLE, signal.Signals(sig).name, where],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
+    assert proc.stdout == "", proc.stdout  # stopped before the next statement
+    assert proc.stderr.count("\n") == 1 and "Exception ignored" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith(f"ismc simulate: stopped by {signal.Signals(sig).name};"), proc.stderr

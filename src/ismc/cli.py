@@ -11,6 +11,7 @@ import threading
 
 from ismc.checkmode import passed
 from ismc.errors import ParameterError, as_flags, check_positive
+from ismc.interrupts import Terminated, raise_on_signal
 from ismc.resources import check_output_dir
 
 
@@ -546,15 +547,6 @@ def format_metrics(metrics: dict[str, dict], *, window_s: float) -> str:
     return metric_table(metrics, window_s=window_s)
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised where the program is (like KeyboardInterrupt for SIGINT), so it ends
-    with one line and exit code 143 instead of dying silently in the middle of a write."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated
-
-
 def _stopped(argv, name: str) -> None:
     args = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in args if not a.startswith("-")), "")
@@ -570,7 +562,7 @@ def main(argv=None) -> int:
     old = None
     try:
         if threading.current_thread() is threading.main_thread():
-            old = signal.signal(signal.SIGTERM, _on_sigterm)
+            old = {s: signal.signal(s, raise_on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
             # a caller that blocked the signals (to start us at a known moment) gets them here,
             # inside the handlers
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
@@ -586,7 +578,8 @@ def main(argv=None) -> int:
         return 143
     finally:
         if old is not None:
-            signal.signal(signal.SIGTERM, old)
+            for s, handler in old.items():
+                signal.signal(s, handler)
 
 
 def _progress(line: str) -> None:

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from ismc.errors import ParameterError, check_int_range
+from ismc.interrupts import deliverable
 from ismc.io import dataset as ds
 from ismc.io.store import RECORD_COLUMNS, to_jsonable
 from ismc.resources import available_memory
@@ -543,6 +544,7 @@ def stop_signals(stop: StopRequest) -> Iterator[StopRequest]:
         yield stop
         return
 
+    @deliverable  # a second signal during a compile would raise into llvmlite's callback (ismc.interrupts)
     def handler(signum, frame):
         if stop:
             raise KeyboardInterrupt

@@ -576,16 +576,14 @@ def _run_emulate(exp: Experiment, *, echo, **_) -> int:
     import os
     import signal
 
-    from ismc.hardware.drive import Terminated
     from ismc.hardware.emulator import Fault, KoalaEmulator
+    from ismc.interrupts import Terminated, raise_on_signal
 
     opt = exp.emulator
     emu = KoalaEmulator(opt.link, baud=opt.baud, robot=opt.robot, faults=[Fault.parse(f) for f in opt.faults],
                         world=exp.world, battery=opt.battery)
 
-    def _term(signum, frame):
-        raise Terminated()
-    old = signal.signal(signal.SIGTERM, _term)
+    old = signal.signal(signal.SIGTERM, raise_on_signal)
     try:
         try:
             emu.start()

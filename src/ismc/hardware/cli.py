@@ -10,6 +10,7 @@ import signal
 import sys
 
 from ismc.errors import ParameterError
+from ismc.interrupts import Terminated, raise_on_signal
 
 COMMANDS = ("koala-emulator", "drive")
 TIMEOUT_RANGE = (0.001, 10.0)   # [s] a reply timeout outside this is a typo, not a link
@@ -104,11 +105,6 @@ def dispatch(args) -> int | None:
     return None
 
 
-def _raise_terminated(signum, frame):
-    from ismc.hardware.drive import Terminated
-    raise Terminated()
-
-
 def _emulator(args) -> int:
     from ismc.hardware.emulator import Fault, KoalaEmulator
     from ismc.hardware.world import World
@@ -121,8 +117,7 @@ def _emulator(args) -> int:
                             battery=args.battery)
     except ParameterError as exc:
         args.parser.error(str(exc))
-    signal.signal(signal.SIGTERM, _raise_terminated)
-    from ismc.hardware.drive import Terminated
+    signal.signal(signal.SIGTERM, raise_on_signal)
     try:
         emu.start()
     except (ParameterError, OSError) as exc:
@@ -151,7 +146,7 @@ def _speed_lead(text):
 
 
 def _drive(args) -> int:
-    from ismc.hardware.drive import DriveConfig, Terminated, run_drive, save_drive
+    from ismc.hardware.drive import DriveConfig, run_drive, save_drive
     ap = args.parser
     try:
         lo, hi = TIMEOUT_RANGE
@@ -222,7 +217,7 @@ def _drive(args) -> int:
 
     from ismc.hardware.driver import KoalaDriver
     from ismc.hardware.protocol import KoalaProtocolError
-    signal.signal(signal.SIGTERM, _raise_terminated)
+    signal.signal(signal.SIGTERM, raise_on_signal)
     try:
         driver = KoalaDriver(args.port, baud=args.baud, robot=args.robot, timeout=args.timeout, transcript=True)
     except KoalaProtocolError as exc:

@@ -43,17 +43,13 @@ from ismc.control.laws import Controller
 from ismc.errors import ParameterError, check_int_range, check_positive
 from ismc.hardware import protocol as P
 from ismc.hardware.protocol import KoalaProtocolError
+from ismc.interrupts import Terminated
 from ismc.models.plant import Plant
 from ismc.models.robot import RobotParams
 from ismc.references.trajectories import FigureEight, Reference
 from ismc.simulation import layout as L
 from ismc.simulation.config import SimulationConfig
 from ismc.simulation.step import StepController, record_info
-
-
-class Terminated(BaseException):
-    """Raised by the SIGTERM handler `ismc drive` installs: like KeyboardInterrupt, it is not an
-    Exception, so no `except Exception` on the way can swallow it."""
 
 
 @dataclass(frozen=True, kw_only=True)
