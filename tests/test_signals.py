@@ -78,7 +78,9 @@ def test_ctrl_c_during_compare_is_one_line_and_leaves_no_json_without_its_page(t
 # pass an exception on: inside llvmlite's ctypes callback (numba's object-cache hook, called by
 # every compile), or inside a weakref callback (the import system's module locks use them). Both
 # happened to signals at random moments: the handler raised there, Python printed "Exception
-# ignored ..." and the command went on to exit 0, as if no signal had come.
+# ignored ..." and the command went on to exit 0, as if no signal had come. And code run by `exec`
+# of a string (numba's compile runs some): a KeyboardInterrupt leaving it sets CPython's flag of
+# an unhandled interrupt, which made the interpreter kill itself by SIGINT after `main` returned 130.
 UNRAISABLE = """\
 import signal, sys, weakref
 import numba
@@ -99,6 +101,8 @@ def signal_in(where):
     if where == "ctypes":
         codegen.JITCodeLibrary._object_compiled_hook = classmethod(signalling_hook)
         numba.njit(lambda x: x + 1)(1)
+    elif where == "exec":  # code run by exec of a string, as numba's compile does
+        exec("signal.raise_signal(sig)")
     else:
         thing = Thing()
         ref = weakref.ref(thing, lambda _: signal.raise_signal(sig))
@@ -112,10 +116,12 @@ sys.exit(cli.main(["simulate"]))
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-@pytest.mark.parametrize("where", ["ctypes", "weakref"])
-def test_a_signal_inside_a_callback_ends_the_command_once_out_of_it(where, sig, code):
-    proc = subprocess.run([sys.executable, "-c", UNRAISABLE, signal.Signals(sig).name, where],
-                          capture_output=True, text=True, timeout=300)
+@pytest.mark.parametrize("where", ["ctypes", "weakref", "exec"])
+def test_a_signal_inside_a_callback_ends_the_command_once_out_of_it(tmp_path, where, sig, code):
+    # run with -m, as `python -m ismc`: only there does CPython check its flag after the exit code
+    (tmp_path / "child.py").write_text(UNRAISABLE)
+    proc = subprocess.run([sys.executable, "-m", "child", signal.Signals(sig).name, where],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
     assert proc.stdout == "", proc.stdout  # stopped before the next statement
     assert proc.stderr.count("\n") == 1 and "Exception ignored" not in proc.stderr, proc.stderr

@@ -11,7 +11,7 @@ import threading
 
 from ismc.checkmode import passed
 from ismc.errors import ParameterError, as_flags, check_positive
-from ismc.interrupts import Terminated, raise_on_signal
+from ismc.interrupts import Terminated, forget_caught_interrupt, raise_on_signal
 from ismc.resources import check_output_dir
 
 
@@ -577,6 +577,8 @@ def main(argv=None) -> int:
         _stopped(argv, "SIGTERM")
         return 143
     finally:
+        # a Ctrl-C caught here or by a subcommand (exit 130) must not turn into death by SIGINT
+        forget_caught_interrupt()
         if old is not None:
             for s, handler in old.items():
                 signal.signal(s, handler)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import signal
 import sys
 
-__all__ = ["Terminated", "deliverable", "raise_on_signal"]
+__all__ = ["Terminated", "deliverable", "forget_caught_interrupt", "raise_on_signal"]
 
 
 class Terminated(BaseException):
@@ -87,3 +87,13 @@ def _raise(signum, frame):
 raise_on_signal = deliverable(_raise)
 raise_on_signal.__doc__ = """The handler for SIGINT and SIGTERM: raises KeyboardInterrupt or
 `Terminated`, delivered again where it can propagate if it was raised where it cannot."""
+
+
+def forget_caught_interrupt() -> None:
+    """Clear CPython's "unhandled KeyboardInterrupt" flag before the program ends on an interrupt
+    it caught. `exec` of a string sets that flag when a KeyboardInterrupt leaves the code it
+    runs, and nothing clears it when the exception is caught further out (numba's compile runs
+    such code): the interpreter would then kill itself with SIGINT at exit, whatever exit code
+    the program returned. Each `exec` of a string clears it first (CPython's `run_eval_code_obj`),
+    so an empty one does."""
+    exec("pass")
