@@ -36,7 +36,8 @@ it differs from what the parsers say now). `ismc SUBCOMMAND --help` prints the s
 Conventions every subcommand keeps: a bad input is refused in one line, `ismc SUBCOMMAND: error:
 ...`, with exit code 2 before any work (the refusals are listed in [Bad inputs](errors.md)); a
 mistyped option, subcommand or choice gets a "did you mean"; Ctrl-C (SIGINT) ends with exit
-code 130 and SIGTERM with 143, keeping whole what was finished. Every subcommand that computes
+code 130 and SIGTERM with 143 at any moment, a compile or an import included (`ismc.interrupts`),
+keeping whole what was finished. Every subcommand that computes
 or writes (`simulate`, `batch`, `compare`, `tune`, `reproduce`, `run`, `drive`) takes `--check`:
 it makes the checks it makes before its work (output directory, files, memory and disk,
 feasibility, a campaign's plan), says in one line what it would do, and exits 0 without

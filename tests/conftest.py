@@ -11,9 +11,18 @@ loads them. Under xdist only the controlling process does this, before the worke
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import pytest
+
+
+def pytest_configure(config):
+    # A suite started as a background job (`make test &` without job control, nohup) has SIGINT
+    # ignored, and its child processes inherit that, as `ismc` respects it. The tests that send
+    # SIGINT to a command stand for one started from a terminal: give the children that.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.hookimpl(tryfirst=True)

@@ -562,7 +562,10 @@ def main(argv=None) -> int:
     old = None
     try:
         if threading.current_thread() is threading.main_thread():
-            old = {s: signal.signal(s, raise_on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+            # SIGINT only if it is not ignored: a command started in the background (`&` without
+            # job control, nohup) inherits an ignored SIGINT and keeps it, as Python itself does
+            caught = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) != signal.SIG_IGN)
+            old = {s: signal.signal(s, raise_on_signal) for s in caught}
             # a caller that blocked the signals (to start us at a known moment) gets them here,
             # inside the handlers
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})

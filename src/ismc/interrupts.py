@@ -1,20 +1,27 @@
 """SIGINT and SIGTERM as exceptions that reach the program, wherever the signal lands.
 
-Python runs a signal handler at the next bytecode of the main thread, wherever that is, and
-some places cannot pass an exception on: a ctypes callback (llvmlite calls one, numba's object
-cache hook, for every module a numba compile emits), a weakref callback (the import system's
-module locks use them), a `__del__`. An exception raised there is "unraisable": Python prints
-"Exception ignored in ..." with a traceback and goes on as if no signal had come, so a Ctrl-C or
-a SIGTERM during a compile or an import was lost and the command ran to its end.
+Python runs a signal handler at the next bytecode of the main thread, wherever that is. Two
+kinds of place must not get the exception there:
 
-`raise_on_signal` raises KeyboardInterrupt or `Terminated`; if that exception turns out to be
-unraisable, `sys.unraisablehook` (which this module wraps while one of its handlers has
-raised) takes it instead of printing it, and the signal is delivered again at the next call
-or return of Python code (a profile hook that lives only until then), where it propagates.
-`deliverable` gives any handler that may raise the same treatment.
+- llvmlite's own code, which numba's compile runs through. It is not written for an exception
+  at any bytecode: `ExecutionEngine.add_module` hands a module to the engine in C and marks it
+  owned on the next line, so an exception between the two left a module that both would free,
+  and the interpreter died of SIGSEGV at exit (seen in about 1 in 70 signalled cold runs). Its
+  ctypes callback (numba's object cache hook, called for every module compiled) and its
+  finalizers (`ObjectRef.__del__`) cannot pass an exception on at all.
+- places Python cannot raise from: a weakref callback (the import system's module locks use
+  them), a finalizer. An exception there is "unraisable": Python prints "Exception ignored in
+  ..." and goes on as if no signal had come.
+
+A `deliverable` handler (`raise_on_signal` is one) therefore does not run while a frame of the
+call chain belongs to llvmlite, and an exception of its that turns out unraisable is taken by
+`sys.unraisablehook` (wrapped while one of these handlers has run) instead of being printed. In
+both cases the signal is delivered again at the first call or return of Python code outside
+llvmlite (a profile hook that lives only until then), where it propagates.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
@@ -27,8 +34,17 @@ class Terminated(BaseException):
     and exit code 143, a drive with the robot stopped."""
 
 
+_LLVMLITE = f"{os.sep}llvmlite{os.sep}"
 _next_hook = None  # the unraisablehook ours stands in front of
 _deferred: list[int] = []  # signals waiting for a place where they can raise, in arrival order
+
+
+def _in_llvmlite(frame) -> bool:
+    while frame is not None:
+        if _LLVMLITE in frame.f_code.co_filename:
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _rescue(unraisable) -> None:
@@ -47,13 +63,13 @@ def _defer(signum: int) -> None:
     def watch(frame, event, arg):
         if previous is not None:
             previous(frame, event, arg)
-        if frame.f_code in _OURS:  # still in the unraisable hook, on its way back to where it was called
+        if frame.f_code in _OURS or _in_llvmlite(frame):  # still in the hook, or in llvmlite
             return
         sys.setprofile(previous)
         pending = list(_deferred)
         _deferred.clear()
         for s in pending:
-            signal.raise_signal(s)  # runs the handler here, in ordinary code (or, if not, again)
+            signal.raise_signal(s)  # runs the handler here, in ordinary code (or, if not, defers again)
 
     sys.setprofile(watch)
 
@@ -62,11 +78,14 @@ _OURS = (_rescue.__code__, _defer.__code__)
 
 
 def deliverable(handler):
-    """`handler` (a signal handler, `signal.signal`'s kind) whose exception is never lost: if
-    it raises where Python cannot propagate it, the signal is delivered again at the next call
-    or return of Python code."""
+    """`handler` (a signal handler, `signal.signal`'s kind) run only outside llvmlite's code,
+    and whose exception is never lost: if it raises where Python cannot propagate it, the signal
+    is delivered again at the next call or return of Python code outside llvmlite."""
     def handle(signum, frame):
         global _next_hook
+        if _in_llvmlite(frame):
+            _defer(signum)
+            return
         if sys.unraisablehook is not _rescue:
             _next_hook, sys.unraisablehook = sys.unraisablehook, _rescue
         try:
@@ -86,7 +105,7 @@ def _raise(signum, frame):
 
 raise_on_signal = deliverable(_raise)
 raise_on_signal.__doc__ = """The handler for SIGINT and SIGTERM: raises KeyboardInterrupt or
-`Terminated`, delivered again where it can propagate if it was raised where it cannot."""
+`Terminated`, outside llvmlite's code and where it can propagate (module docstring)."""
 
 
 def forget_caught_interrupt() -> None:

@@ -539,18 +539,21 @@ class StopRequest:
 @contextlib.contextmanager
 def stop_signals(stop: StopRequest) -> Iterator[StopRequest]:
     """Within the block, SIGINT and SIGTERM set `stop` instead of killing the process (main
-    thread only; elsewhere a no-op). The previous handlers come back at the end."""
+    thread only; elsewhere a no-op; an ignored SIGINT is left ignored). The previous handlers
+    come back at the end."""
     if threading.current_thread() is not threading.main_thread():
         yield stop
         return
 
-    @deliverable  # a second signal during a compile would raise into llvmlite's callback (ismc.interrupts)
+    @deliverable  # the second signal may land where an exception cannot propagate (ismc.interrupts)
     def handler(signum, frame):
         if stop:
             raise KeyboardInterrupt
         stop.request(signum)
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    # an ignored SIGINT (a background job) stays ignored, as in `ismc.cli.main`
+    caught = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) != signal.SIG_IGN)
+    old = {s: signal.signal(s, handler) for s in caught}
     try:
         yield stop
     finally:
