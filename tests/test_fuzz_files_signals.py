@@ -147,9 +147,12 @@ def test_a_signal_at_a_random_moment_ends_in_one_line_and_leaves_whole_outputs(t
     if command == "simulate" and out.exists():  # a stored run is whole or absent
         assert (out / "config.json").exists() == (out / "arrays.npz").exists(), list(out.iterdir())
     if command == "batch" and (out / "_campaign.json").exists():  # what was stored reads back, verified
-        from ismc.io.dataset import read
-        table = read(out)
-        assert table.num_rows <= 400 and len(set(table.column("run").to_pylist())) == table.num_rows
+        from ismc.io.dataset import list_parts, read
+        # a campaign stopped before its first chunk was stored has its plan and no part (a rerun
+        # starts from run 0): there is nothing to read back
+        if list_parts(out):
+            table = read(out)
+            assert table.num_rows <= 400 and len(set(table.column("run").to_pylist())) == table.num_rows
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
