@@ -9,9 +9,10 @@ import signal
 import sys
 import threading
 
+from ismc import interrupts
 from ismc.checkmode import passed
 from ismc.errors import ParameterError, as_flags, check_positive
-from ismc.interrupts import Terminated, forget_caught_interrupt, raise_on_signal
+from ismc.interrupts import Terminated
 from ismc.resources import check_output_dir
 
 
@@ -562,10 +563,7 @@ def main(argv=None) -> int:
     old = None
     try:
         if threading.current_thread() is threading.main_thread():
-            # SIGINT only if it is not ignored: a command started in the background (`&` without
-            # job control, nohup) inherits an ignored SIGINT and keeps it, as Python itself does
-            caught = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) != signal.SIG_IGN)
-            old = {s: signal.signal(s, raise_on_signal) for s in caught}
+            old = interrupts.install(interrupts.raise_on_signal)
             # a caller that blocked the signals (to start us at a known moment) gets them here,
             # inside the handlers
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
@@ -581,10 +579,9 @@ def main(argv=None) -> int:
         return 143
     finally:
         # a Ctrl-C caught here or by a subcommand (exit 130) must not turn into death by SIGINT
-        forget_caught_interrupt()
+        interrupts.forget_caught_interrupt()
         if old is not None:
-            for s, handler in old.items():
-                signal.signal(s, handler)
+            interrupts.restore(old)
 
 
 def _progress(line: str) -> None:

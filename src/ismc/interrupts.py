@@ -25,7 +25,7 @@ import os
 import signal
 import sys
 
-__all__ = ["Terminated", "deliverable", "forget_caught_interrupt", "raise_on_signal"]
+__all__ = ["Terminated", "deliverable", "forget_caught_interrupt", "install", "raise_on_signal", "restore"]
 
 
 class Terminated(BaseException):
@@ -106,6 +106,20 @@ def _raise(signum, frame):
 raise_on_signal = deliverable(_raise)
 raise_on_signal.__doc__ = """The handler for SIGINT and SIGTERM: raises KeyboardInterrupt or
 `Terminated`, outside llvmlite's code and where it can propagate (module docstring)."""
+
+
+def install(handler) -> dict:
+    """`handler` for SIGTERM, and for SIGINT unless SIGINT is ignored: a command started in the
+    background (`&` without job control, nohup) inherits an ignored SIGINT and keeps it, as
+    Python itself does. Main thread only. Returns the previous handlers, for `restore`."""
+    caught = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) != signal.SIG_IGN)
+    return {s: signal.signal(s, handler) for s in caught}
+
+
+def restore(old: dict) -> None:
+    """Put back the handlers `install` returned."""
+    for s, handler in old.items():
+        signal.signal(s, handler)
 
 
 def forget_caught_interrupt() -> None:

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from ismc.errors import ParameterError, check_int_range
-from ismc.interrupts import deliverable
+from ismc.interrupts import deliverable, install, restore
 from ismc.io import dataset as ds
 from ismc.io.store import RECORD_COLUMNS, to_jsonable
 from ismc.resources import available_memory
@@ -551,14 +551,11 @@ def stop_signals(stop: StopRequest) -> Iterator[StopRequest]:
             raise KeyboardInterrupt
         stop.request(signum)
 
-    # an ignored SIGINT (a background job) stays ignored, as in `ismc.cli.main`
-    caught = [signal.SIGTERM] + [signal.SIGINT] * (signal.getsignal(signal.SIGINT) != signal.SIG_IGN)
-    old = {s: signal.signal(s, handler) for s in caught}
+    old = install(handler)
     try:
         yield stop
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        restore(old)
 
 
 # --------------------------------------------------------------------------- engines

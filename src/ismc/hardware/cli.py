@@ -10,7 +10,7 @@ import signal
 import sys
 
 from ismc.errors import ParameterError
-from ismc.interrupts import Terminated, raise_on_signal
+from ismc.interrupts import Terminated
 
 COMMANDS = ("koala-emulator", "drive")
 TIMEOUT_RANGE = (0.001, 10.0)   # [s] a reply timeout outside this is a typo, not a link
@@ -117,7 +117,6 @@ def _emulator(args) -> int:
                             battery=args.battery)
     except ParameterError as exc:
         args.parser.error(str(exc))
-    signal.signal(signal.SIGTERM, raise_on_signal)
     try:
         emu.start()
     except (ParameterError, OSError) as exc:
@@ -217,7 +216,6 @@ def _drive(args) -> int:
 
     from ismc.hardware.driver import KoalaDriver
     from ismc.hardware.protocol import KoalaProtocolError
-    signal.signal(signal.SIGTERM, raise_on_signal)
     try:
         driver = KoalaDriver(args.port, baud=args.baud, robot=args.robot, timeout=args.timeout, transcript=True)
     except KoalaProtocolError as exc:
